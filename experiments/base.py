@@ -1,0 +1,197 @@
+"""The one home of every default (SPEC S35).
+
+Every number the paper gives, and every choice taken where it is silent, lives here once, with the SPEC
+ID it implements. Experiment files (`srl_vic.py`, ...) import `get_config()` and override what makes
+them differ; tools that run before an experiment is chosen (`tasks.calibrate`, `tasks.export_xml`) load
+this file directly. Units are SI (m, N, N/m, s) unless a name says otherwise.
+"""
+
+from __future__ import annotations
+
+import ml_collections
+
+
+def task_config() -> ml_collections.ConfigDict:
+    """The maze task: robot, peg, maze, balls, episode, constraint and reward (S1-S7, S13-S15)."""
+    t = ml_collections.ConfigDict()
+    # S3: maze layout by name; layouts are data files in tasks/layouts/<name>.json.
+    t.layout = "shape_1"
+    # S3: channel geometry shared by every layout (walls are box geoms).
+    t.channel_width = 0.05
+    t.wall_height = 0.04
+    t.wall_thickness = 0.01
+    # S3: outer-corner chamfer of each turn ("curves"; calibration_notes 2b: a square corner jams).
+    t.corner_chamfer = 0.03
+    # S3: maze frame origin (entrance centre) in the robot base frame; the maze lies 0.35-0.70 m ahead.
+    t.maze_origin = (0.40, -0.10, 0.0)
+    # S3: maze floor (table top) height above the robot base, and the peg tip's working height above it.
+    t.table_height = 0.20
+    t.tip_height = 0.015
+    # S1: peg flange on the wrist, the only arm part that collides.
+    t.peg_radius = 0.015
+    t.peg_length = 0.055
+    t.peg_mass = 0.3
+    # S4: three heavy movable balls (calibration_notes 3).
+    t.ball_count = 3
+    t.ball_mass = 0.5
+    t.ball_radius = 0.02
+    t.ball_friction = (0.3, 0.005, 0.005)
+    t.ball_condim = 6
+    t.ball_priority = 1
+    # S4: where the ball row starts, as centreline arc length (m); default the start of the +x section.
+    t.ball_start_s = 0.30
+    t.ball_spacing = 0.042
+    # S5: start 2 cm inside the entrance, uniform noise up to 5 mm (seeded).
+    t.start_offset = 0.02
+    t.start_noise = 0.005
+    # S5: goal tolerance around the exit point.
+    t.goal_tolerance = 0.02
+    # S5/S20: horizon in actions.
+    t.horizon = 500
+    # S6: violation = |F| > force_threshold on `violation_signal`:
+    #   'end' (the F/T sample the agent observes at the end of the action; default),
+    #   'window_mean' (mean over the action period) or 'step_max' (max over physics steps).
+    t.force_threshold = 25.0
+    t.violation_signal = "end"
+    # S7: reward variant and terms. 'paper' = -c_pos*|p - p_goal| per action plus terminal rewards;
+    # 'progress' = c_progress * (progress gain along the centreline) per action, same terminal rewards
+    # (removes learnability_notes trap (a)).
+    t.reward = "paper"
+    t.c_pos = 100.0
+    t.c_progress = 100.0
+    t.r_col = -250.0
+    t.r_ent = -500.0
+    t.r_goal = 1000.0
+    # S13: one action holds its target for this much simulated time; S9: physics timestep.
+    t.action_period = 0.1
+    t.physics_timestep = 0.001
+    # S14: action ranges; policies act in [-1, 1]^4 = [Kx, Ky, dPx, dPy].
+    t.k_min = 300.0
+    t.k_max = 1000.0
+    t.dp_max = 0.03
+    # S14/S25: > 0 holds Kx = Ky = constant_stiffness and skips the projection (SRL-K300/K1000).
+    t.constant_stiffness = 0.0
+    # S33: Ornstein-Uhlenbeck noise on observations (off by default).
+    t.obs_noise = ml_collections.ConfigDict()
+    t.obs_noise.enabled = False
+    t.obs_noise.theta = 0.15
+    t.obs_noise.sigma_force = 0.3
+    t.obs_noise.sigma_position = 0.0005
+    return t
+
+
+def controller_config() -> ml_collections.ConfigDict:
+    """The Cartesian variable impedance controller (S8-S13) and the Panda model (control_notes)."""
+    c = ml_collections.ConfigDict()
+    # S9: fixed vertical stiffness; rotational x/y stiffness is rot_factor * translational; rz = 0.
+    c.kz = 1000.0
+    c.rot_factor = 0.15
+    # S10: double-diagonal damping D_i = 2 zeta sqrt(K_i).
+    c.zeta = 0.707
+    # control_notes 2.4: K_rz = 0 leaves tool roll undamped; a small rz damping holds it (Nm s/rad).
+    c.rz_damping = 0.5
+    # S11: null-space posture term (joint stiffness Nm/rad; damping 2 sqrt(k)).
+    c.nullspace_stiffness = 10.0
+    # Franka limits (control_notes appendix): torque 87/12 Nm, torque rate 1000 Nm/s.
+    c.torque_limits = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
+    c.torque_rate_limit = 1000.0
+    # Franka joint speed limits (rad/s), checked by calibration.
+    c.joint_speed_limits = (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
+    # S9 / control_notes 1.3: armature on every joint (stability of the explicit damping at 1 ms).
+    c.armature = 0.1
+    # 'reference' runs the impedance law from composer's before_substep; 'fast' advances a raw-MuJoCo
+    # loop over the action period (proven equal in closed loop by tests/tasks/test_fast_path.py).
+    c.implementation = "fast"
+    return c
+
+
+def agent_config() -> ml_collections.ConfigDict:
+    """SAC task policy, safety critic Q_risk, recovery policy and gate (S15-S20)."""
+    a = ml_collections.ConfigDict()
+    # S23/S24: 'recovery_rl' (SAC + Q_risk + recovery gate) or 'sac' (no safety critic, no recovery).
+    a.algorithm = "recovery_rl"
+    # S19: SAC hyper-parameters (Recovery RL defaults, gamma 0.9).
+    a.gamma = 0.9
+    a.hidden = 256
+    a.batch_size = 256
+    a.lr = 3e-4
+    a.tau = 0.005
+    a.alpha = 0.2
+    a.learn_alpha = False
+    a.warmup_steps = 100
+    a.replay_capacity = 1_000_000
+    # S20: gradient updates per environment step (SAC and, with recovery, Q_risk + recovery policy).
+    a.updates_per_step = 10
+    # S19: fixed observation scales, never running statistics: obs / scale for
+    # [Fx, Fy, Fz, Tx, Ty, Tz] (N, Nm) and [Px, Py, Pz] (m).
+    a.force_scale = 10.0
+    a.torque_scale = 1.0
+    a.position_scale = 0.2
+    # S16: safety critic.
+    a.gamma_risk = 0.65
+    a.tau_risk = 2e-4
+    a.pos_fraction = 0.3
+    a.risk_hidden = 256
+    a.risk_lr = 3e-4
+    # S17: recovery policy (state-independent log std, initial std in normalised action units).
+    a.recovery_lr = 3e-4
+    a.recovery_init_std = 0.1
+    # S18: gate threshold; recovery acts iff Q_risk(s, a_task) > eps_risk.
+    a.eps_risk = 0.7
+    a.torch_threads = 1
+    return a
+
+
+def offline_config() -> ml_collections.ConfigDict:
+    """Offline data collection and pre-training of Q_risk and the recovery policy (S21, S22)."""
+    o = ml_collections.ConfigDict()
+    # S21: transitions in the scripted dataset (paper: 40018), split equally between the six points.
+    o.transitions = 40_000
+    o.num_points = 6
+    # S21: coordinate noise (uniform, m) around each point.
+    o.point_noise = 0.005
+    # S21: moves per visit to a point before the next reset to a point.
+    o.moves_per_reset = 1
+    # S22: pre-training updates of Q_risk and the recovery policy at batch 256.
+    o.pretrain_updates = 10_000
+    # Where datasets are cached (keyed by the collection config's hash, reused across seeds and
+    # experiments); relative paths are taken under the launcher's --workdir.
+    o.dataset_dir = "datasets"
+    return o
+
+
+def protocol_config() -> ml_collections.ConfigDict:
+    """Training protocol and records (S26, S27, S29, S30, S37)."""
+    p = ml_collections.ConfigDict()
+    # S26: episodes per trial (paper: 1500, 3 seeds).
+    p.episodes = 1500
+    # S37: a deterministic evaluation episode every eval_every training episodes (0 = never).
+    p.eval_every = 10
+    p.eval_episodes = 1
+    # S29: final test episodes at the end of a trial.
+    p.final_test_episodes = 100
+    # S30: safety-critic probe actions.
+    p.probe_actions = 200
+    p.probe_noise = 0.005
+    # Checkpoint every this many training episodes (resume point).
+    p.checkpoint_every = 10
+    # S37: per-step rows for every steps_every-th episode plus the first and the last.
+    p.steps_every = 50
+    # Hard wall-clock cap per trial in seconds (0 = none); a capped trial is marked in its summary.
+    p.wall_cap_s = 0.0
+    return p
+
+
+def get_config() -> ml_collections.ConfigDict:
+    """The full default experiment: SRL-VIC on the paper's protocol."""
+    config = ml_collections.ConfigDict()
+    # S36: run identity; experiment files set it to '<file stem>-<variant>'.
+    config.name = "base-paper"
+    config.seed = 0
+    config.task = task_config()
+    config.controller = controller_config()
+    config.agent = agent_config()
+    config.offline = offline_config()
+    config.protocol = protocol_config()
+    return config
+
