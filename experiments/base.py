@@ -136,6 +136,8 @@ def agent_config() -> ml_collections.ConfigDict:
     # S17: recovery policy (state-independent log std, initial std in normalised action units).
     a.recovery_lr = 3e-4
     a.recovery_init_std = 0.1
+    # S17: recovery policy MLP width (Recovery RL: 256, like every net).
+    a.recovery_hidden = 256
     # S18: gate threshold; recovery acts iff Q_risk(s, a_task) > eps_risk.
     a.eps_risk = 0.7
     a.torch_threads = 1
@@ -157,6 +159,10 @@ def offline_config() -> ml_collections.ConfigDict:
     # Where datasets are cached (keyed by the collection config's hash, reused across seeds and
     # experiments); relative paths are taken under the launcher's --workdir.
     o.dataset_dir = "datasets"
+    # S21: the dataset's own seed, independent of the trial seed, so all seeds share one dataset.
+    o.seed = 0
+    # S22: pretrain.csv gets a loss row every this many pre-training updates.
+    o.log_every = 10
     return o
 
 
@@ -179,6 +185,8 @@ def protocol_config() -> ml_collections.ConfigDict:
     p.steps_every = 50
     # Hard wall-clock cap per trial in seconds (0 = none); a capped trial is marked in its summary.
     p.wall_cap_s = 0.0
+    # S37: TensorBoard loss scalars every this many gradient updates (episode scalars every episode).
+    p.tb_every = 100
     return p
 
 

@@ -1,0 +1,257 @@
+"""Read run directories into tidy DataFrames (S27, S36, S37).
+
+A trial directory is any directory holding `config.json` or `episodes.csv`, found recursively under
+the runs directory, so both `RUNS/<config.name>/seed_<n>/` and one extra grouping level such as
+`RUNS/<variant>/<config.name>/seed_<n>/` work. Labels:
+
+- `experiment`: `config.json["name"]`, else the name of the trial's parent directory;
+- `group`: the relative path between the runs directory and `<config.name>/` ("" when none);
+- `label`: `experiment` when every trial has the same group, else `group/experiment`, so two
+  groups holding the same experiment name stay apart in tables and figures;
+- `seed`: `config.json["seed"]`, else the `<n>` of `seed_<n>`.
+
+Every optional record may be missing or empty; the matching frame is then empty. Nothing here
+imports the training code, so a report can be built from copied records on any machine.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import re
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+ID_COLUMNS = ["label", "experiment", "group", "seed"]
+EPISODE_COLUMNS = [
+    "seed", "episode", "steps", "return", "success", "violation", "left_entrance",
+    "recovery_steps", "progress_m", "sim_time_s", "wall_time_s",
+]
+STEP_COLUMNS = [
+    "episode", "step", "px", "py", "pz", "fx", "fy", "fz", "tx", "ty", "tz",
+    "kx_star", "ky_star", "dpx", "dpy", "risk", "recovery", "reward",
+]
+PROBE_COLUMNS = [
+    "probe", "start_x", "start_y", "kx", "ky", "dpx", "dpy", "k_norm", "dp_norm", "risk",
+    "force_norm", "violation",
+]
+_SEED_DIR = re.compile(r"^seed_(\d+)$")
+_LAYOUT_FILE = re.compile(r"^evaluation_(.+)\.csv$")
+
+
+@dataclasses.dataclass(frozen=True)
+class Trial:
+    """One seed of one experiment on disk."""
+
+    path: Path
+    experiment: str
+    group: str
+    seed: int
+    meta: dict[str, Any]  # the whole config.json ({} when missing)
+    done: dict[str, Any] | None  # the DONE summary, None while unfinished
+
+    @property
+    def config(self) -> dict[str, Any]:
+        return self.meta.get("config", {}) or {}
+
+
+@dataclasses.dataclass
+class Runs:
+    """All records under one runs directory; every frame carries `ID_COLUMNS`."""
+
+    root: Path
+    trials: list[Trial]
+    labels: dict[Path, str]  # trial path -> label
+    configs: pd.DataFrame  # one row per trial
+    episodes: pd.DataFrame
+    evals: pd.DataFrame
+    evaluation: pd.DataFrame  # final test on the training layout (S29)
+    evaluation_layouts: pd.DataFrame  # evaluation_<LAYOUT>.csv, with a `layout` column (S34)
+    steps: pd.DataFrame
+    probe: pd.DataFrame
+    mazes: dict[Path, dict[str, Any]]  # trial path -> maze.json
+
+    def label_of(self, trial: Trial) -> str:
+        return self.labels[trial.path]
+
+
+def config_value(config: dict[str, Any], dotted: str, default: Any = None) -> Any:
+    """`config_value(cfg, "agent.hidden")` for a nested dict; `default` when any key is missing."""
+    node: Any = config
+    for key in dotted.split("."):
+        if not isinstance(node, dict) or key not in node:
+            return default
+        node = node[key]
+    return node
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    try:
+        with open(path) as f:
+            value = json.load(f)
+    except (OSError, ValueError):
+        return None
+    return value if isinstance(value, dict) else {"value": value}
+
+
+def _read_csv(path: Path) -> pd.DataFrame:
+    """The CSV, or an empty frame when it is missing, empty or only a header."""
+    if not path.is_file():
+        return pd.DataFrame()
+    try:
+        return pd.read_csv(path)
+    except pd.errors.EmptyDataError:
+        return pd.DataFrame()
+
+
+def find_trials(runs_dir: str | os.PathLike) -> list[Trial]:
+    """Every trial directory under `runs_dir` (itself included), sorted by path."""
+    root = Path(runs_dir)
+    if not root.is_dir():
+        return []
+    trials = []
+    for dirpath, dirnames, filenames in os.walk(root):
+        dirnames.sort()
+        if "config.json" not in filenames and "episodes.csv" not in filenames:
+            continue
+        path = Path(dirpath)
+        # A trial directory is a leaf of the layout: don't descend into checkpoints/, tb/ etc.
+        dirnames[:] = []
+        meta = _read_json(path / "config.json") or {}
+        config = meta.get("config") or {}
+        # The launcher writes name/seed at top level; a trial started without it only `config`.
+        experiment = str(meta.get("name") or config.get("name") or path.parent.name or path.name)
+        seed = meta.get("seed", config.get("seed"))
+        if seed is None:
+            match = _SEED_DIR.match(path.name)
+            seed = int(match.group(1)) if match else 0
+        rel = path.relative_to(root).parts
+        group = "/".join(rel[:-2])
+        done = _read_json(path / "DONE") if (path / "DONE").exists() else None
+        if (path / "DONE").exists() and done is None:
+            done = {}  # an empty marker still means finished
+        trials.append(Trial(path, experiment, group, int(seed), meta, done))
+    return sorted(trials, key=lambda t: (t.group, t.experiment, t.seed, str(t.path)))
+
+
+def _labels(trials: list[Trial]) -> dict[Path, str]:
+    groups = {t.group for t in trials}
+    if len(groups) <= 1:
+        return {t.path: t.experiment for t in trials}
+    return {t.path: f"{t.group}/{t.experiment}" if t.group else t.experiment for t in trials}
+
+
+def _tag(frame: pd.DataFrame, trial: Trial, label: str) -> pd.DataFrame:
+    frame = frame.copy()
+    # The trial's seed wins over a seed column in the file: the directory is the identity (S36).
+    for col in ["seed", "group", "experiment", "label"]:
+        if col in frame.columns:
+            frame = frame.drop(columns=col)
+    frame.insert(0, "seed", trial.seed)
+    frame.insert(0, "group", trial.group)
+    frame.insert(0, "experiment", trial.experiment)
+    frame.insert(0, "label", label)
+    return frame
+
+
+def _concat(frames: list[pd.DataFrame], columns: list[str]) -> pd.DataFrame:
+    frames = [f for f in frames if not f.empty]
+    if not frames:
+        return pd.DataFrame(columns=ID_COLUMNS + [c for c in columns if c not in ID_COLUMNS])
+    return pd.concat(frames, ignore_index=True)
+
+
+def _commit(meta: dict[str, Any]) -> str | None:
+    git = meta.get("git")  # the launcher's {"commit": ..., "dirty": ...}
+    if isinstance(git, dict):
+        return git.get("commit")
+    return meta.get("git_commit")
+
+
+def maze_walls(maze: dict[str, Any]) -> list[tuple[float, float, float, float, float]]:
+    """maze.json walls as (cx, cy, half_x, half_y, yaw) boxes, half sizes in the wall's own frame.
+
+    Accepts both the list form [cx, cy, half_x, half_y, yaw] and the layout's dict form
+    {"center": [x, y, ...], "half_length": ..., "half_thickness": ..., "yaw": ...}.
+    """
+    boxes = []
+    for wall in maze.get("walls", []):
+        if isinstance(wall, dict):
+            cx, cy = wall["center"][:2]
+            boxes.append((float(cx), float(cy), float(wall["half_length"]),
+                          float(wall["half_thickness"]), float(wall.get("yaw", 0.0))))
+        else:
+            cx, cy, hx, hy, yaw = wall
+            boxes.append((float(cx), float(cy), float(hx), float(hy), float(yaw)))
+    return boxes
+
+
+def _config_row(trial: Trial, label: str, episodes: pd.DataFrame) -> dict[str, Any]:
+    cfg = trial.config
+    name = trial.meta.get("name", trial.experiment)
+    variant = trial.meta.get("variant") or config_value(cfg, "variant")
+    if variant is None and "-" in str(name):
+        variant = str(name).rsplit("-", 1)[1]  # S36: name = '<file stem>-<variant>'
+    last_wall = float(episodes["wall_time_s"].iloc[-1]) if "wall_time_s" in episodes and len(
+        episodes) else float("nan")
+    done_wall = (trial.done or {}).get("wall_time_s")
+    return {
+        "label": label, "experiment": trial.experiment, "group": trial.group, "seed": trial.seed,
+        "path": str(trial.path),
+        "hash": trial.meta.get("config_hash", trial.meta.get("hash")),
+        "git_commit": _commit(trial.meta),
+        "variant": variant,
+        "algorithm": config_value(cfg, "agent.algorithm"),
+        "reward": config_value(cfg, "task.reward"),
+        "episodes_config": config_value(cfg, "protocol.episodes"),
+        "horizon": config_value(cfg, "task.horizon"),
+        "updates_per_step": config_value(cfg, "agent.updates_per_step"),
+        "hidden": config_value(cfg, "agent.hidden"),
+        "episodes_recorded": int(len(episodes)),
+        "done": trial.done is not None,
+        # S32: the DONE summary's wall time, else the last episode row's.
+        "wall_time_s": float(done_wall) if done_wall is not None else last_wall,
+    }
+
+
+def load_runs(runs_dir: str | os.PathLike) -> Runs:
+    """Load every trial under `runs_dir` (see the module docstring for the labels)."""
+    trials = find_trials(runs_dir)
+    labels = _labels(trials)
+    parts: dict[str, list[pd.DataFrame]] = {
+        k: [] for k in ["episodes", "evals", "evaluation", "layouts", "steps", "probe"]}
+    rows, mazes = [], {}
+    for trial in trials:
+        label = labels[trial.path]
+        episodes = _read_csv(trial.path / "episodes.csv")
+        if "episode" in episodes:
+            episodes = episodes.sort_values("episode", kind="stable").reset_index(drop=True)
+        rows.append(_config_row(trial, label, episodes))
+        parts["episodes"].append(_tag(episodes, trial, label))
+        for key, fname in [("evals", "evals.csv"), ("evaluation", "evaluation.csv"),
+                           ("steps", "steps.csv"), ("probe", "probe.csv")]:
+            parts[key].append(_tag(_read_csv(trial.path / fname), trial, label))
+        for file in sorted(trial.path.glob("evaluation_*.csv")):
+            frame = _tag(_read_csv(file), trial, label)
+            if not frame.empty:
+                frame.insert(4, "layout", _LAYOUT_FILE.match(file.name).group(1))
+            parts["layouts"].append(frame)
+        maze = _read_json(trial.path / "maze.json")
+        if maze is not None:
+            mazes[trial.path] = maze
+    return Runs(
+        root=Path(runs_dir),
+        trials=trials,
+        labels=labels,
+        configs=pd.DataFrame(rows, columns=None if rows else ID_COLUMNS),
+        episodes=_concat(parts["episodes"], EPISODE_COLUMNS),
+        evals=_concat(parts["evals"], EPISODE_COLUMNS + ["train_episode"]),
+        evaluation=_concat(parts["evaluation"], EPISODE_COLUMNS),
+        evaluation_layouts=_concat(parts["layouts"], ["layout"] + EPISODE_COLUMNS),
+        steps=_concat(parts["steps"], STEP_COLUMNS),
+        probe=_concat(parts["probe"], PROBE_COLUMNS),
+        mazes=mazes,
+    )

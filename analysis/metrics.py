@@ -1,0 +1,202 @@
+"""Metrics over the tidy frames of `analysis.load` (S28, S29, S30, S32).
+
+Definitions follow Recovery RL's `plotting/plot_runs.py`, so the curves are comparable with it:
+
+- an episode is a violation when any of its steps violated the constraint: the `violation` column
+  of episodes.csv already is that flag (S27); `success` is the recorded column (S28);
+- cumulative successes S and violations V are running sums over episodes, per seed;
+- ratio = (S + 1) / (V + 1), per seed, then averaged over seeds;
+- bands are mean ± standard error over seeds, SE = std / sqrt(n_seeds) with the population std
+  (ddof=0), as Recovery RL's `get_stats` computes it;
+- seeds are compared per episode index only over the episodes every seed of the experiment has
+  (Recovery RL truncates to the shortest run); a seed that is still running shortens the curve.
+
+Recovery RL's reward curve has a quirk: it sets the reward to NaN where the *cumulative* violation
+count is positive, so every episode from the first violation onward is dropped, then takes a
+100-episode NaN-aware moving average. Here both parts are explicit options, off by default:
+`reward_quirk=True` reproduces the masking, `window=100` the moving average.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+CURVE_METRICS = ["ratio", "reward", "cum_successes", "cum_violations"]
+_TRIAL = ["label", "seed"]
+
+
+def cumulative(episodes: pd.DataFrame) -> pd.DataFrame:
+    """Episodes with `cum_successes`, `cum_violations` and `ratio` = (S+1)/(V+1), per seed."""
+    df = episodes.sort_values(_TRIAL + ["episode"], kind="stable").copy()
+    grouped = df.groupby(_TRIAL, sort=False)
+    df["cum_successes"] = grouped["success"].cumsum().astype(float)
+    df["cum_violations"] = grouped["violation"].cumsum().astype(float)
+    df["ratio"] = (df["cum_successes"] + 1.0) / (df["cum_violations"] + 1.0)
+    return df
+
+
+def moving_average(values: pd.Series, window: int) -> pd.Series:
+    """NaN-aware trailing mean over `window` values, 'valid' mode: the first window-1 are NaN.
+
+    The value at episode e averages the non-NaN rewards of episodes e-window+1..e (NaN when all
+    are NaN); Recovery RL's valid-mode curve is this one without its leading NaNs.
+    """
+    if window <= 1:
+        return values.astype(float)
+    mean = values.astype(float).rolling(window, min_periods=1).mean()
+    mean.iloc[: window - 1] = np.nan
+    return mean
+
+
+def reward_per_episode(episodes: pd.DataFrame, window: int = 1,
+                       reward_quirk: bool = False) -> pd.DataFrame:
+    """Episodes with a `reward` column: the return, optionally masked and smoothed, per seed.
+
+    reward_quirk: Recovery RL's masking, reward = NaN wherever the cumulative violation count is
+    positive (from the first violation onward, not only on violating episodes).
+    window: trailing moving-average window in episodes (1 = none); see `moving_average`.
+    """
+    df = cumulative(episodes)
+    reward = df["return"].astype(float)
+    if reward_quirk:
+        reward = reward.mask(df["cum_violations"] > 0)
+    df["reward"] = reward
+    df["reward"] = df.groupby(_TRIAL, sort=False)["reward"].transform(
+        lambda s: moving_average(s, window))
+    return df
+
+
+def common_episodes(df: pd.DataFrame) -> pd.DataFrame:
+    """Rows of episode indices that every seed of the same label has."""
+    n_seeds = df.groupby("label")["seed"].transform("nunique")
+    n_have = df.groupby(["label", "episode"])["seed"].transform("nunique")
+    return df[n_have == n_seeds]
+
+
+def mean_se(df: pd.DataFrame, value: str, ddof: int = 0) -> pd.DataFrame:
+    """Per label and episode: `mean`, `se` = std(ddof)/sqrt(n) over seeds, `n_seeds`.
+
+    Only episodes every seed has enter (see `common_episodes`). NaN values (e.g. a quirk-masked
+    reward) are skipped; `n_seeds` then counts the seeds with a value.
+    """
+    df = common_episodes(df)
+    grouped = df.groupby(["label", "episode"])[value]
+    out = pd.DataFrame({
+        "mean": grouped.mean(),
+        "std": grouped.std(ddof=ddof),
+        "n_seeds": grouped.count(),
+    }).reset_index()
+    out["se"] = out["std"] / np.sqrt(out["n_seeds"].where(out["n_seeds"] > 0))
+    # One seed has no spread; draw no band rather than a NaN hole in the line.
+    out.loc[out["n_seeds"] == 1, "se"] = 0.0
+    return out.drop(columns="std")
+
+
+def learning_curves(episodes: pd.DataFrame, window: int = 1, reward_quirk: bool = False,
+                    ddof: int = 0) -> pd.DataFrame:
+    """Long frame label, episode, metric, mean, se, n_seeds for `CURVE_METRICS` (S28, Fig. 7)."""
+    if episodes.empty:
+        return pd.DataFrame(columns=["label", "episode", "metric", "mean", "se", "n_seeds"])
+    df = reward_per_episode(episodes, window=window, reward_quirk=reward_quirk)
+    frames = []
+    for metric in CURVE_METRICS:
+        stats = mean_se(df, metric, ddof=ddof)
+        stats.insert(2, "metric", metric)
+        frames.append(stats)
+    return pd.concat(frames, ignore_index=True)
+
+
+def final_test_table(evaluation: pd.DataFrame, by: tuple[str, ...] = ("label",)) -> pd.DataFrame:
+    """The final test per experiment (S29), totals over seeds and means per seed.
+
+    Columns: n_seeds, episodes (total), successes, violations, left_entrance (totals),
+    successes_per_seed, violations_per_seed (means over seeds), mean_return (over all episodes),
+    recovery_use = sum(recovery_steps) / sum(steps), the fraction of executed actions that came
+    from the recovery policy (equal to mean(recovery_steps) / mean(steps)).
+    """
+    by = list(by)
+    cols = by + ["n_seeds", "episodes", "successes", "violations", "left_entrance",
+                 "successes_per_seed", "violations_per_seed", "mean_return", "recovery_use"]
+    if evaluation.empty:
+        return pd.DataFrame(columns=cols)
+    df = evaluation.copy()
+    for col in ["recovery_steps", "left_entrance"]:
+        if col not in df:
+            df[col] = np.nan
+    per_seed = df.groupby(by + ["seed"]).agg(
+        successes=("success", "sum"), violations=("violation", "sum")).reset_index()
+    per_seed_mean = per_seed.groupby(by).agg(
+        successes_per_seed=("successes", "mean"), violations_per_seed=("violations", "mean"))
+    totals = df.groupby(by).agg(
+        n_seeds=("seed", "nunique"), episodes=("success", "size"),
+        successes=("success", "sum"), violations=("violation", "sum"),
+        left_entrance=("left_entrance", "sum"), mean_return=("return", "mean"),
+        recovery_steps=("recovery_steps", "sum"), steps=("steps", "sum"))
+    totals["recovery_use"] = totals["recovery_steps"] / totals["steps"]
+    out = totals.join(per_seed_mean).reset_index()
+    for col in ["successes", "violations", "left_entrance", "episodes", "n_seeds"]:
+        out[col] = out[col].astype(int)
+    return out[cols]
+
+
+def last_eval_table(evals: pd.DataFrame) -> pd.DataFrame:
+    """The latest periodic evaluation of each seed (evals.csv, S37) as a `final_test_table`.
+
+    `train_episode` is the latest training episode evaluated, taken per seed (the minimum over
+    seeds is shown, so a lagging seed is visible).
+    """
+    if evals.empty or "train_episode" not in evals:
+        return final_test_table(pd.DataFrame()).assign(train_episode=[])
+    last = evals.groupby(["label", "seed"])["train_episode"].transform("max")
+    latest = evals[evals["train_episode"] == last]
+    table = final_test_table(latest)
+    episode = latest.groupby("label")["train_episode"].min()
+    table.insert(1, "train_episode", table["label"].map(episode).astype(int))
+    return table
+
+
+def training_time_table(configs: pd.DataFrame) -> pd.DataFrame:
+    """Wall time per run in hours (S32): mean and std (ddof=1; NaN for one seed) over seeds.
+
+    A run's wall time is the DONE summary's `wall_time_s`, else the last episode row's
+    (already resolved per trial by `analysis.load`); `n_done` counts finished seeds.
+    """
+    cols = ["label", "n_seeds", "n_done", "hours_mean", "hours_std"]
+    if configs.empty:
+        return pd.DataFrame(columns=cols)
+    df = configs.assign(hours=configs["wall_time_s"] / 3600.0)
+    out = df.groupby("label").agg(
+        n_seeds=("seed", "nunique"), n_done=("done", "sum"),
+        hours_mean=("hours", "mean"), hours_std=("hours", lambda h: h.std(ddof=1)))
+    out["n_done"] = out["n_done"].astype(int)
+    return out.reset_index()[cols]
+
+
+def spearman(x: pd.Series, y: pd.Series) -> float:
+    """Spearman's rho: Pearson correlation of average ranks (ties share their mean rank).
+
+    Computed from pandas ranks so that scipy is not needed; equal to scipy.stats.spearmanr.
+    Pairs with a NaN are dropped; NaN when fewer than two pairs remain or a side is constant.
+    """
+    pair = pd.DataFrame({"x": x, "y": y}).dropna()
+    if len(pair) < 2:
+        return float("nan")
+    rx, ry = pair["x"].rank(method="average"), pair["y"].rank(method="average")
+    if rx.std() == 0 or ry.std() == 0:
+        return float("nan")
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
+def probe_correlations(probe: pd.DataFrame) -> pd.DataFrame:
+    """Spearman rank correlation of the critic's risk with |K|, |dP| and |F| per trial (S30)."""
+    cols = ["label", "seed", "n", "rho_k_norm", "rho_dp_norm", "rho_force_norm"]
+    if probe.empty:
+        return pd.DataFrame(columns=cols)
+    rows = []
+    for (label, seed), df in probe.groupby(["label", "seed"]):
+        row = {"label": label, "seed": seed, "n": int(df["risk"].notna().sum())}
+        for col in ["k_norm", "dp_norm", "force_norm"]:
+            row[f"rho_{col}"] = spearman(df["risk"], df[col]) if col in df else float("nan")
+        rows.append(row)
+    return pd.DataFrame(rows, columns=cols)

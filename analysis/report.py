@@ -1,0 +1,244 @@
+"""`python -m analysis.report --runs=DIR --out=DIR`: figures and report.md from run records.
+
+Reads only the records under --runs (S37) and writes, under --out:
+- learning_curves.png (S28, Fig. 7), one per report;
+- probe_<label>_seed<n>.png (S30, Fig. 9) for each trial with a probe.csv;
+- traj_<label>.png and profile_<label>.png (S31, Fig. 6/10/11) from the lowest seed of each
+  experiment that has steps.csv;
+- report.md: protocol, tables (final test S29, other layouts S34, training time S32, probe
+  correlations S30) and the figures.
+
+--reward_window=100 --reward_quirk reproduces Recovery RL's reward curve (see analysis.metrics).
+Exits with status 2 and one line when --runs holds no trials or a flag is bad.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+from absl import app, flags
+
+from analysis import figures, metrics
+from analysis.load import Runs, load_runs
+
+FLAGS = flags.FLAGS
+flags.DEFINE_string("runs", None, "Directory holding trial directories (searched recursively).")
+flags.DEFINE_string("out", None, "Output directory for the PNGs and report.md.")
+flags.DEFINE_bool("reward_quirk", False,
+                  "Reproduce Recovery RL's reward masking: NaN from the first violation onward.")
+flags.DEFINE_integer("reward_window", 1,
+                     "Trailing moving-average window of the reward curve in episodes "
+                     "(1 = none; Recovery RL uses 100).", lower_bound=1)
+flags.DEFINE_string("episodes_for_traj", "first,middle,last",
+                    "Training episodes for the trajectory figures: integers and/or first, middle, "
+                    "last, taken from the episodes that have per-step rows.")
+flags.DEFINE_integer("traj_every", 5, "Draw a stiffness ellipse and arrow every k-th step.",
+                     lower_bound=1)
+
+
+def _fmt(value: Any) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def markdown_table(df: pd.DataFrame) -> str:
+    """A GitHub markdown table (no tabulate dependency)."""
+    if df.empty:
+        return "_none_\n"
+    lines = ["| " + " | ".join(map(str, df.columns)) + " |",
+             "|" + "|".join(["---"] * len(df.columns)) + "|"]
+    for row in df.itertuples(index=False):
+        lines.append("| " + " | ".join(_fmt(v) for v in row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def select_episodes(available: list[int], spec: str) -> list[int]:
+    """Resolve '--episodes_for_traj' against the episodes that have per-step rows."""
+    available = sorted(set(int(e) for e in available))
+    if not available:
+        return []
+    chosen: list[int] = []
+    for token in [t.strip() for t in spec.split(",") if t.strip()]:
+        if token == "first":
+            episode = available[0]
+        elif token == "last":
+            episode = available[-1]
+        elif token == "middle":
+            episode = available[len(available) // 2]
+        else:
+            try:
+                episode = int(token)
+            except ValueError:
+                raise ValueError(f"--episodes_for_traj: bad entry {token!r}") from None
+            if episode not in available:
+                continue
+        if episode not in chosen:
+            chosen.append(episode)
+    return chosen
+
+
+def _distinct(values: pd.Series) -> str:
+    """The distinct non-missing values, comma-separated ('–' when none)."""
+    seen = sorted({str(v) for v in values if v is not None and not (
+        isinstance(v, float) and math.isnan(v))})
+    return ", ".join(seen) if seen else "–"
+
+
+def protocol_table(runs: Runs) -> pd.DataFrame:
+    """Per experiment: what ran (from config.json) and what was recorded."""
+    cfg = runs.configs
+    rows = []
+    for label, df in cfg.groupby("label", sort=True):
+        def one(col: str, df: pd.DataFrame = df) -> str:
+            return _distinct(df[col])
+        rec = df["episodes_recorded"]
+        rows.append({
+            "experiment": label, "variant": one("variant"), "algorithm": one("algorithm"),
+            "reward": one("reward"), "episodes (config)": one("episodes_config"),
+            "horizon": one("horizon"), "updates/step": one("updates_per_step"),
+            "hidden": one("hidden"), "seeds": int(df["seed"].nunique()),
+            "finished": int(df["done"].sum()),
+            "episodes recorded": f"{rec.min()}" if rec.min() == rec.max()
+            else f"{rec.min()}-{rec.max()}",
+            "hash": one("hash"),
+        })
+    return pd.DataFrame(rows)
+
+
+def build_report(runs_dir: str | Path, out_dir: str | Path, reward_quirk: bool = False,
+                 reward_window: int = 1, episodes_for_traj: str = "first,middle,last",
+                 traj_every: int = 5) -> Path:
+    """Write the figures and report.md; returns the report's path. ValueError if no trials."""
+    select_episodes([0], episodes_for_traj)  # a bad spec fails before any work
+    runs = load_runs(runs_dir)
+    if not runs.trials:
+        raise ValueError(f"no trial directories (config.json or episodes.csv) under {runs_dir}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    labels = sorted(set(runs.labels.values()))
+    colours = figures.palette(labels)
+    md = [f"# srlvic report\n\nRuns: `{runs_dir}` — {len(runs.trials)} trials, "
+          f"{len(labels)} experiments: {', '.join(labels)}.\n"]
+
+    md.append("## Protocol\n")
+    md.append(markdown_table(protocol_table(runs)))
+    reward_desc = "episode return"
+    if reward_quirk:
+        reward_desc += ", NaN from each seed's first violation onward (Recovery RL quirk)"
+    if reward_window > 1:
+        reward_desc += f", {reward_window}-episode trailing moving average"
+    md.append(
+        "\nCurves: per seed, then mean ± standard error (population std / sqrt(n)) over seeds, "
+        "only over the episodes every seed of the experiment has. Ratio = (S + 1) / (V + 1) of "
+        f"cumulative successes S and violations V. Reward curve: {reward_desc}.\n")
+
+    md.append("## Learning curves (S28, Fig. 7)\n")
+    if runs.episodes.empty:
+        md.append("_no episodes.csv records_\n")
+    else:
+        curves = metrics.learning_curves(runs.episodes, window=reward_window,
+                                         reward_quirk=reward_quirk)
+        figures.learning_curves(curves, colours, out / "learning_curves.png",
+                                reward_title=f"episode reward ({reward_desc})")
+        md.append("![learning curves](learning_curves.png)\n")
+        last = curves.sort_values("episode").groupby(["label", "metric"]).tail(1)
+        final = last.pivot(index="label", columns="metric", values="mean").reset_index()
+        final.insert(1, "episodes", last.groupby("label")["episode"].max().to_numpy())
+        md.append("\nAt the last common episode (mean over seeds):\n\n")
+        md.append(markdown_table(final[["label", "episodes"] + [
+            m for m in metrics.CURVE_METRICS if m in final]]))
+
+    if not runs.evals.empty:
+        md.append("\n### Latest periodic evaluation (evals.csv)\n\n")
+        md.append(markdown_table(metrics.last_eval_table(runs.evals)))
+
+    md.append("## Final test (S29)\n")
+    md.append("Totals over seeds; `*_per_seed` are means over seeds; recovery_use = recovery "
+              "actions / all actions.\n\n")
+    md.append(markdown_table(metrics.final_test_table(runs.evaluation)))
+    if not runs.evaluation_layouts.empty:
+        md.append("\n### Other layouts (S34)\n\n")
+        md.append(markdown_table(metrics.final_test_table(runs.evaluation_layouts,
+                                                          by=("label", "layout"))))
+
+    md.append("## Training time (S32)\n")
+    md.append("Hours per run (DONE summary, else last episode row); std over seeds (ddof=1).\n\n")
+    md.append(markdown_table(metrics.training_time_table(runs.configs)))
+
+    md.append("## Safety critic probe (S30, Fig. 9)\n")
+    if runs.probe.empty:
+        md.append("_no probe.csv records_\n")
+    else:
+        md.append("Spearman rank correlation of risk with |K|, |dP|, |F|.\n\n")
+        md.append(markdown_table(metrics.probe_correlations(runs.probe)))
+        for (label, seed), df in runs.probe.groupby(["label", "seed"]):
+            name = f"probe_{figures.slug(label)}_seed{seed}.png"
+            figures.safety_critic(df, out / name, title=f"{label} seed {seed}")
+            md.append(f"\n![probe {label} seed {seed}]({name})\n")
+
+    md.append("## Trajectories (S31, Fig. 6/10/11)\n")
+    drawn = False
+    for label in labels:
+        trials = [t for t in runs.trials if runs.label_of(t) == label]
+        for trial in trials:  # lowest seed with per-step rows
+            steps = runs.steps[(runs.steps["label"] == label) & (runs.steps["seed"] == trial.seed)]
+            if steps.empty:
+                continue
+            episodes = select_episodes(steps["episode"].unique().tolist(), episodes_for_traj)
+            if not episodes:
+                continue
+            title = f"{label} seed {trial.seed}"
+            traj = f"traj_{figures.slug(label)}.png"
+            prof = f"profile_{figures.slug(label)}.png"
+            figures.trajectories(steps, runs.mazes.get(trial.path), episodes, out / traj,
+                                 every_k=traj_every, title=title)
+            figures.profiles(steps, episodes, out / prof, title=title)
+            md.append(f"\n### {title}, episodes {', '.join(map(str, episodes))}\n\n"
+                      f"![trajectories {label}]({traj})\n\n![profiles {label}]({prof})\n")
+            drawn = True
+            break
+    if not drawn:
+        md.append("_no steps.csv records_\n")
+
+    path = out / "report.md"
+    path.write_text("\n".join(md))
+    return path
+
+
+def _fail(message: str) -> None:
+    print(f"analysis.report: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def _parse_flags(argv: list[str]) -> list[str]:
+    try:
+        return FLAGS(argv)
+    except flags.Error as e:
+        _fail(str(e).splitlines()[0])
+    return []
+
+
+def main(argv: list[str]) -> None:
+    if len(argv) > 1:
+        _fail(f"unexpected arguments: {' '.join(argv[1:])}")
+    if not FLAGS.runs or not FLAGS.out:
+        _fail("--runs and --out are required")
+    try:
+        path = build_report(FLAGS.runs, FLAGS.out, reward_quirk=FLAGS.reward_quirk,
+                            reward_window=FLAGS.reward_window,
+                            episodes_for_traj=FLAGS.episodes_for_traj,
+                            traj_every=FLAGS.traj_every)
+    except ValueError as e:
+        _fail(str(e))
+    print(path)
+
+
+if __name__ == "__main__":
+    app.run(main, flags_parser=_parse_flags)

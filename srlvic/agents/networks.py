@@ -1,0 +1,139 @@
+"""Network pieces shared by the task policy, the safety critic and the recovery policy.
+
+- `TwinQ`: two independent 2-hidden-layer MLPs on concat(input, action), stored as stacked weights
+  (2, in, out) so both twins run in one batched matmul per layer. `frozen_*` entry points use detached
+  weights, so a loss through them (actor, recovery) never builds or fills critic gradients.
+- `GaussianActor`: the SAC tanh-Gaussian actor (S19).
+- `polyak_`: target update theta' <- theta' + tau (theta - theta') as one foreach kernel.
+
+Every Linear is xavier-uniform initialised with zero bias, as Recovery RL / pranz24 SAC do.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor, nn
+
+# S19: SAC's log-std clamp (Recovery RL / pranz24 LOG_SIG_MIN, LOG_SIG_MAX): an algorithm constant.
+LOG_STD_MIN = -20.0
+LOG_STD_MAX = 2.0
+_LOG2 = math.log(2.0)
+
+
+def linear(in_dim: int, out_dim: int) -> nn.Linear:
+    layer = nn.Linear(in_dim, out_dim)
+    nn.init.xavier_uniform_(layer.weight)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
+def polyak_(target: list[Tensor], online: list[Tensor], tau: float) -> None:
+    """theta_target <- (1 - tau) theta_target + tau theta_online, in place, one foreach call."""
+    with torch.no_grad():
+        torch._foreach_lerp_(target, online, tau)
+
+
+class TwinQ(nn.Module):
+    """Q1, Q2 (input, action) -> (2, B): two independent MLPs run as one batched matmul per layer.
+
+    head: 'linear' (reward critic) or 'sigmoid' (Q_risk, S16: outputs in (0, 1)).
+    """
+
+    def __init__(self, in_dim: int, act_dim: int, hidden: int, head: str):
+        super().__init__()
+        if head not in ("linear", "sigmoid"):
+            raise ValueError(f"head must be 'linear' or 'sigmoid', got {head!r}")
+        self.head = head
+        dims = [in_dim + act_dim, hidden, hidden, 1]
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for d_in, d_out in zip(dims[:-1], dims[1:], strict=True):
+            w = torch.empty(2, d_in, d_out)
+            for k in range(2):  # each twin is its own (d_in, d_out) layer
+                nn.init.xavier_uniform_(w[k].T)
+            self.weights.append(nn.Parameter(w))
+            self.biases.append(nn.Parameter(torch.zeros(2, 1, d_out)))
+
+    def _run(self, x: Tensor, act: Tensor, weights, biases) -> Tensor:
+        h = torch.cat([x, act], dim=-1)  # (B, in + act)
+        h = torch.relu(torch.matmul(h, weights[0]) + biases[0])  # broadcast -> (2, B, H)
+        h = torch.relu(torch.baddbmm(biases[1], h, weights[1]))
+        q = torch.baddbmm(biases[2], h, weights[2]).squeeze(-1)  # (2, B)
+        return torch.sigmoid(q) if self.head == "sigmoid" else q
+
+    def forward(self, x: Tensor, act: Tensor) -> Tensor:
+        """Q_k(x, act) for k = 1, 2 with gradients to the weights, shape (2, B)."""
+        return self._run(x, act, list(self.weights), list(self.biases))
+
+    @torch.no_grad()
+    def _twin_activations(self, x: Tensor, act: Tensor) -> tuple[list, list, Tensor]:
+        """No-grad forward, one plain GEMM per twin and layer (cheaper than bmm without autograd);
+        returns the hidden activations h1[k], h2[k] and the outputs (2, B)."""
+        xu = torch.cat([x, act], dim=-1)
+        (w1, w2, w3), (b1, b2, b3) = self.weights, self.biases
+        h1 = [torch.addmm(b1[k], xu, w1[k]).relu_() for k in range(2)]
+        h2 = [torch.addmm(b2[k], h1[k], w2[k]).relu_() for k in range(2)]
+        q = torch.stack([torch.addmm(b3[k], h2[k], w3[k]).squeeze(-1) for k in range(2)])
+        return h1, h2, (q.sigmoid_() if self.head == "sigmoid" else q)
+
+    def no_grad(self, x: Tensor, act: Tensor) -> Tensor:
+        """Q_k(x, act), shape (2, B), without autograd (Bellman targets)."""
+        return self._twin_activations(x, act)[2]
+
+    def frozen(self, x: Tensor, act: Tensor) -> Tensor:
+        """Same value as forward, but gradients reach only `x`/`act`, never the weights."""
+        return self._run(
+            x, act, [w.detach() for w in self.weights], [b.detach() for b in self.biases]
+        )
+
+    def frozen_select(self, x: Tensor, act: Tensor, reduce: str) -> Tensor:
+        """min_k (reduce='min') or max_k ('max') of Q_k(x, act), shape (B,), differentiable in `act`
+        only, the weights frozen. Same value and gradient as `frozen(x, act).min(0)/.max(0)`, cheaper:
+        the gradient of a min/max over the twins flows through one twin per sample, so each sample
+        is backpropagated through its selected twin only (half the backward GEMM rows)."""
+        h1, h2, q = self._twin_activations(x, act)
+        with torch.no_grad():
+            pick = q.argmin(0) if reduce == "min" else q.argmax(0)
+            q_sel = q.gather(0, pick.unsqueeze(0)).squeeze(0)
+            dq = q_sel * (1.0 - q_sel) if self.head == "sigmoid" else torch.ones_like(q_sel)
+            (w1, w2, w3), act_dim = self.weights, act.shape[-1]
+            d_act = torch.empty_like(act)
+            for k in range(2):
+                rows = (pick == k).nonzero().squeeze(1)
+                g2 = (dq[rows, None] * w3[k, :, 0]) * (h2[k][rows] > 0)  # dq/dz2, (n, H)
+                g1 = torch.mm(g2, w2[k].T) * (h1[k][rows] > 0)  # dq/dz1
+                d_act[rows] = torch.mm(g1, w1[k, -act_dim:].T)  # dq/dact
+        # Value q_sel, gradient d_act with respect to act (first-order surrogate, exact here).
+        return q_sel + (act * d_act).sum(-1) - (act.detach() * d_act).sum(-1)
+
+
+class GaussianActor(nn.Module):
+    """S19 tanh-Gaussian policy: a = tanh(u), u ~ N(mean(s), std(s)), with the tanh log-prob
+    correction log pi(a|s) = sum_i [log N(u_i) - log(1 - tanh(u_i)^2)]."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: int):
+        super().__init__()
+        self.trunk = nn.Sequential(
+            linear(obs_dim, hidden), nn.ReLU(), linear(hidden, hidden), nn.ReLU()
+        )
+        self.mean = linear(hidden, act_dim)
+        self.log_std = linear(hidden, act_dim)
+
+    def forward(self, obs: Tensor) -> tuple[Tensor, Tensor]:
+        h = self.trunk(obs)
+        return self.mean(h), self.log_std(h).clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+    def sample(self, obs: Tensor, generator: torch.Generator | None) -> tuple[Tensor, Tensor]:
+        """Reparameterised sample and its log-prob, shapes (B, act_dim), (B,)."""
+        mean, log_std = self(obs)
+        noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+        u = mean + log_std.exp() * noise
+        # log N(u; mean, std) = -noise^2/2 - log_std - log(2 pi)/2;
+        # log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)), the stable form of the correction.
+        log_prob = (
+            -0.5 * noise.pow(2) - log_std - 0.5 * math.log(2 * math.pi)
+            - 2.0 * (_LOG2 - u - nn.functional.softplus(-2.0 * u))
+        ).sum(-1)
+        return torch.tanh(u), log_prob

@@ -1,0 +1,77 @@
+"""Safety critic Q_risk(w, a) (S16): expected discounted future constraint violation.
+
+Input: the scaled 6-D wrench w (S15) and the normalised action. Twin MLPs with sigmoid heads; the
+MAX over the twins is the risk everywhere (Bellman target, gate, recovery loss), as Recovery RL does.
+Target: c + mask * gamma_risk * max_k Q'_k(w', a'), a' ~ task policy on the FULL scaled s' (9-D),
+so batches carry obs/next_obs of the task policy and the critic reads their first `wrench_dim` dims.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from srlvic.agents.networks import TwinQ, polyak_
+from srlvic.agents.sac import _adam
+
+
+class SafetyCritic:
+    """S16 Q_risk. All state (nets, target, optimiser) is in `state_dict()`."""
+
+    def __init__(
+        self,
+        wrench_dim: int,
+        act_dim: int,
+        hidden: int,
+        lr: float,
+        gamma_risk: float,
+        tau_risk: float,
+        seed: int,
+    ):
+        self.wrench_dim, self.gamma_risk, self.tau_risk = wrench_dim, gamma_risk, tau_risk
+        with torch.random.fork_rng():
+            torch.manual_seed(seed)
+            self.q_risk = TwinQ(wrench_dim, act_dim, hidden, head="sigmoid")
+        self.q_risk_target = TwinQ(wrench_dim, act_dim, hidden, head="sigmoid")
+        self.q_risk_target.load_state_dict(self.q_risk.state_dict())
+        self.q_risk_target.requires_grad_(False)
+        self.opt = _adam(self.q_risk.parameters(), lr)
+        self._online = list(self.q_risk.parameters())
+        self._target = list(self.q_risk_target.parameters())
+
+    def risk(self, wrench: Tensor, act: Tensor) -> Tensor:
+        """max_k Q_risk_k(w, a) of the online net, shape (B,). Differentiable; use no_grad to gate."""
+        return self.q_risk(wrench, act).max(0).values
+
+    def frozen_risk(self, wrench: Tensor, act: Tensor) -> Tensor:
+        """max-twin risk with gradients to `act` only (recovery loss: the critic stays frozen)."""
+        return self.q_risk.frozen_select(wrench, act, reduce="max")
+
+    def update(self, batch: dict[str, Tensor], task_policy) -> dict[str, Tensor]:
+        """One Q_risk step. batch: obs, act, cost, next_obs, mask (obs 9-D scaled, act executed)."""
+        obs, act, cost, next_obs, mask = (
+            batch[k] for k in ("obs", "act", "cost", "next_obs", "mask")
+        )
+        with torch.no_grad():
+            next_act, _ = task_policy.sample(next_obs)
+            next_risk = self.q_risk_target.no_grad(next_obs[:, : self.wrench_dim], next_act).max(0).values
+            target = cost + mask * self.gamma_risk * next_risk
+        q = self.q_risk(obs[:, : self.wrench_dim], act)  # (2, B)
+        loss = (q - target).pow(2).mean(1).sum()  # MSE(Q1, target) + MSE(Q2, target)
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.opt.step()
+        polyak_(self._target, self._online, self.tau_risk)
+        return {"q_risk_loss": loss.detach(), "q_risk": q.detach().max(0).values.mean()}
+
+    def state_dict(self) -> dict:
+        return {
+            "q_risk": self.q_risk.state_dict(),
+            "q_risk_target": self.q_risk_target.state_dict(),
+            "opt": self.opt.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.q_risk.load_state_dict(state["q_risk"])
+        self.q_risk_target.load_state_dict(state["q_risk_target"])
+        self.opt.load_state_dict(state["opt"])

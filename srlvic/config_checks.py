@@ -1,0 +1,273 @@
+"""Validation of a resolved experiment config before anything runs (S38).
+
+Each rule names one field and what it allows; `validate(config)` raises `ConfigError` with a one-line
+message for the first bad value, e.g. `config.agent.eps_risk=1.5: must be in (0, 1)`. Fields without a
+rule of their own are still checked for being finite numbers. The allowed values live here and not in
+`experiments/` because they are facts about the code (what it can run), not choices of an experiment.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import re
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import ml_collections
+
+NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
+
+
+class ConfigError(ValueError):
+    """A config value outside what the code accepts; str() is the one-line message for the user."""
+
+
+def layout_dir() -> str:
+    """tasks/layouts/ of the installed `tasks` package (found without importing it)."""
+    spec = importlib.util.find_spec("tasks")
+    roots = list(spec.submodule_search_locations or []) if spec else []
+    return os.path.join(roots[0], "layouts") if roots else ""
+
+
+def available_layouts() -> list[str]:
+    """Layout names as found on disk (tasks/layouts/<name>.json), sorted."""
+    directory = layout_dir()
+    if not os.path.isdir(directory):
+        return []
+    return sorted(f[:-5] for f in os.listdir(directory) if f.endswith(".json"))
+
+
+# A check returns None if the value is fine, else the text "must be ..." describing what is allowed.
+Check = Callable[[Any], "str | None"]
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def open_interval(lo: float, hi: float) -> Check:
+    return lambda v: None if _is_number(v) and lo < v < hi else f"must be in ({lo:g}, {hi:g})"
+
+
+def closed_interval(lo: float, hi: float) -> Check:
+    return lambda v: None if _is_number(v) and lo <= v <= hi else f"must be in [{lo:g}, {hi:g}]"
+
+
+def positive(v: Any) -> str | None:
+    return None if _is_number(v) and v > 0 else "must be a number > 0"
+
+
+def non_negative(v: Any) -> str | None:
+    return None if _is_number(v) and v >= 0 else "must be a number >= 0"
+
+
+def negative(v: Any) -> str | None:
+    return None if _is_number(v) and v < 0 else "must be a number < 0"
+
+
+def positive_int(v: Any) -> str | None:
+    return None if _is_int(v) and v >= 1 else "must be an integer >= 1"
+
+
+def non_negative_int(v: Any) -> str | None:
+    return None if _is_int(v) and v >= 0 else "must be an integer >= 0"
+
+
+def boolean(v: Any) -> str | None:
+    return None if isinstance(v, bool) else "must be True or False"
+
+
+def one_of(*allowed: Any) -> Check:
+    return lambda v: None if v in allowed else "must be one of " + ", ".join(repr(a) for a in allowed)
+
+
+def number_tuple(n: int, check: Check) -> Check:
+    def _check(v: Any) -> str | None:
+        if not isinstance(v, (tuple, list)) or len(v) != n or any(check(x) for x in v):
+            return f"must be a tuple of {n} numbers; each {check(float('nan'))}"
+        return None
+
+    return _check
+
+
+def layout_name(v: Any) -> str | None:
+    names = available_layouts()
+    if v in names:
+        return None
+    return "must be a layout in tasks/layouts/: " + (", ".join(names) or "(none found)")
+
+
+def run_name(v: Any) -> str | None:
+    ok = isinstance(v, str) and NAME_PATTERN.match(v) and ".." not in v
+    return None if ok else "must be a directory name of letters, digits and _ . + - (e.g. srl_vic-quick)"
+
+
+def non_empty_str(v: Any) -> str | None:
+    return None if isinstance(v, str) and v.strip() else "must be a non-empty string"
+
+
+RULES: dict[str, Check] = {
+    "name": run_name,
+    "seed": non_negative_int,
+    # task (S1-S7, S13-S15, S33)
+    "task.layout": layout_name,
+    "task.channel_width": positive,
+    "task.wall_height": positive,
+    "task.wall_thickness": positive,
+    "task.corner_chamfer": non_negative,
+    "task.maze_origin": number_tuple(3, lambda v: None if _is_number(v) else "must be finite"),
+    "task.table_height": non_negative,
+    "task.tip_height": positive,
+    "task.peg_radius": positive,
+    "task.peg_length": positive,
+    "task.peg_mass": positive,
+    "task.ball_count": non_negative_int,
+    "task.ball_mass": positive,
+    "task.ball_radius": positive,
+    "task.ball_friction": number_tuple(3, non_negative),
+    "task.ball_condim": one_of(1, 3, 4, 6),
+    "task.ball_priority": non_negative_int,
+    "task.ball_start_s": non_negative,
+    "task.ball_spacing": positive,
+    "task.start_offset": non_negative,
+    "task.start_noise": non_negative,
+    "task.goal_tolerance": positive,
+    "task.horizon": positive_int,
+    "task.force_threshold": positive,
+    "task.violation_signal": one_of("end", "window_mean", "step_max"),
+    "task.reward": one_of("paper", "progress"),
+    "task.c_pos": non_negative,
+    "task.c_progress": non_negative,
+    "task.r_col": negative,
+    "task.r_ent": negative,
+    "task.r_goal": positive,
+    "task.action_period": positive,
+    "task.physics_timestep": positive,
+    "task.k_min": positive,
+    "task.k_max": positive,
+    "task.dp_max": positive,
+    "task.constant_stiffness": non_negative,
+    "task.obs_noise.enabled": boolean,
+    "task.obs_noise.theta": non_negative,
+    "task.obs_noise.sigma_force": non_negative,
+    "task.obs_noise.sigma_position": non_negative,
+    # controller (S8-S13)
+    "controller.kz": positive,
+    "controller.rot_factor": non_negative,
+    "controller.zeta": positive,
+    "controller.rz_damping": non_negative,
+    "controller.nullspace_stiffness": non_negative,
+    "controller.torque_limits": number_tuple(7, positive),
+    "controller.torque_rate_limit": positive,
+    "controller.joint_speed_limits": number_tuple(7, positive),
+    "controller.armature": non_negative,
+    "controller.implementation": one_of("reference", "fast"),
+    # agent (S15-S20)
+    "agent.algorithm": one_of("recovery_rl", "sac"),
+    "agent.gamma": open_interval(0, 1),
+    "agent.hidden": positive_int,
+    "agent.batch_size": positive_int,
+    "agent.lr": positive,
+    "agent.tau": closed_interval(0, 1),
+    "agent.alpha": non_negative,
+    "agent.learn_alpha": boolean,
+    "agent.warmup_steps": non_negative_int,
+    "agent.replay_capacity": positive_int,
+    "agent.updates_per_step": positive_int,
+    "agent.force_scale": positive,
+    "agent.torque_scale": positive,
+    "agent.position_scale": positive,
+    "agent.gamma_risk": open_interval(0, 1),
+    "agent.tau_risk": closed_interval(0, 1),
+    "agent.pos_fraction": open_interval(0, 1),
+    "agent.risk_hidden": positive_int,
+    "agent.risk_lr": positive,
+    "agent.recovery_lr": positive,
+    "agent.recovery_init_std": positive,
+    "agent.recovery_hidden": positive_int,
+    "agent.eps_risk": open_interval(0, 1),
+    "agent.torch_threads": positive_int,
+    # offline (S21, S22)
+    "offline.transitions": positive_int,
+    "offline.num_points": positive_int,
+    "offline.point_noise": non_negative,
+    "offline.moves_per_reset": positive_int,
+    "offline.pretrain_updates": non_negative_int,
+    "offline.dataset_dir": non_empty_str,
+    "offline.seed": non_negative_int,
+    "offline.log_every": positive_int,
+    # protocol (S26-S30, S37)
+    "protocol.episodes": positive_int,
+    "protocol.eval_every": non_negative_int,
+    "protocol.eval_episodes": positive_int,
+    "protocol.final_test_episodes": non_negative_int,
+    "protocol.probe_actions": non_negative_int,
+    "protocol.probe_noise": non_negative,
+    "protocol.checkpoint_every": positive_int,
+    "protocol.steps_every": positive_int,
+    "protocol.wall_cap_s": non_negative,
+    "protocol.tb_every": positive_int,
+}
+
+
+def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in d.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, path + "."))
+        else:
+            out[path] = value
+    return out
+
+
+def _fail(path: str, value: Any, allowed: str) -> None:
+    raise ConfigError(f"config.{path}={value!r}: {allowed}")
+
+
+def _cross_checks(flat: dict[str, Any]) -> None:
+    """Rules that relate several fields."""
+    k_min, k_max = flat.get("task.k_min"), flat.get("task.k_max")
+    if k_min is not None and k_max is not None and not k_min < k_max:
+        _fail("task.k_max", k_max, f"must be > task.k_min={k_min!r} (S14: 0 < k_min < k_max)")
+    k_const = flat.get("task.constant_stiffness")
+    if k_const and k_min is not None and k_max is not None and not k_min <= k_const <= k_max:
+        _fail(
+            "task.constant_stiffness", k_const, f"must be 0 (variable) or in [{k_min:g}, {k_max:g}] (S25)"
+        )
+    period, dt = flat.get("task.action_period"), flat.get("task.physics_timestep")
+    if period is not None and dt is not None:
+        ratio = period / dt
+        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
+            _fail("task.action_period", period, f"must be an integer multiple of task.physics_timestep={dt!r}")
+    if flat.get("protocol.eval_every", 0) and flat.get("protocol.eval_every", 0) > flat.get(
+        "protocol.episodes", math.inf
+    ):
+        _fail("protocol.eval_every", flat["protocol.eval_every"], "must be 0 (never) or <= protocol.episodes")
+    batch, capacity = flat.get("agent.batch_size"), flat.get("agent.replay_capacity")
+    if batch is not None and capacity is not None and batch > capacity:
+        _fail("agent.batch_size", batch, f"must be <= agent.replay_capacity={capacity!r}")
+    transitions, points = flat.get("offline.transitions"), flat.get("offline.num_points")
+    if transitions is not None and points is not None and transitions < points:
+        _fail("offline.transitions", transitions, f"must be >= offline.num_points={points!r} (S21 split)")
+
+
+def validate(config: ml_collections.ConfigDict | Mapping[str, Any]) -> None:
+    """Raises ConfigError (one line: field, value, what is allowed) for the first bad value."""
+    d = config.to_dict() if isinstance(config, ml_collections.ConfigDict) else dict(config)
+    flat = _flatten(d)
+    for path, check in RULES.items():
+        if path in flat:
+            problem = check(flat[path])
+            if problem:
+                _fail(path, flat[path], problem)
+    for path, value in flat.items():
+        if path not in RULES and isinstance(value, float) and not math.isfinite(value):
+            _fail(path, value, "must be a finite number")
+    _cross_checks(flat)

@@ -1,0 +1,185 @@
+"""Cartesian variable impedance law (S8-S13) as a small pure component.
+
+    tau = J^T (K e + D (xdot_d - xdot)) + qfrc_bias + N tau_null,     xdot_d = 0
+
+- J: 6 x 7 geometric Jacobian of the controlled site (the peg tip), plain transpose, no Lambda
+  weighting (control_notes 2.4: K keeps its meaning in N/m);
+- e = [x_d - x, orientation error]: the orientation error is the rotation vector from the current
+  to the target orientation in world axes, after the quaternion sign flip (shortest rotation);
+- K = diag{Kx*, Ky*, Kz, r Kx*, r Ky*, 0} with r = rot_factor (S9); D_i = 2 zeta sqrt(K_i) (S10)
+  except D_rz = rz_damping (K_rz = 0 would leave the peg roll undamped, control_notes 2.4);
+- qfrc_bias: Coriolis + gravity, the ONLY gravity-compensation path (the model has no gravcomp);
+- N tau_null (S11): posture PD tau_null = k_ns (q0 - q) - 2 sqrt(k_ns) qdot, projected with
+  N = I - J^T (J J^T)^-1 J. Since (J^T)^+ N = 0 it produces no static task-space wrench. N is
+  computed once per action (`set_target`), as are K and D (perf_notes 2);
+- clamps after summing the terms, as franka_ros: torque rate (torque_rate_limit * dt per step,
+  1 Nm per 1 ms) and torque (87 / 12 Nm).
+The caller runs mj_step1 -> `compute()` -> write ctrl -> mj_step2, so kinematics are current.
+All arrays are preallocated; the object holds persistent views on MjData.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from srlvic.control.stiffness import damping_from_stiffness
+
+
+class ImpedanceController:
+    """Variable Cartesian impedance controller of one site on a 7-DoF arm (S8-S13)."""
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        site_id: int,
+        dof_ids: Sequence[int],
+        kz: float,
+        rot_factor: float,
+        zeta: float,
+        rz_damping: float,
+        nullspace_stiffness: float,
+        torque_limits: Sequence[float],
+        torque_rate_limit: float,
+        timestep: float,
+    ):
+        self.model, self.data = model, data
+        self.site_id = int(site_id)
+        dof_ids = np.asarray(dof_ids, dtype=int)
+        self.ndof = len(dof_ids)
+        self.kz, self.rot_factor, self.zeta = float(kz), float(rot_factor), float(zeta)
+        self.rz_damping = float(rz_damping)
+        self.k_ns = float(nullspace_stiffness)
+        self.d_ns = 2.0 * np.sqrt(self.k_ns)
+        self.tau_max = np.asarray(torque_limits, dtype=float)
+        self.dtau_max = float(torque_rate_limit) * float(timestep)
+        nv = model.nv
+        self._jac = np.zeros((6, nv))
+        self._jacp, self._jacr = self._jac[:3], self._jac[3:]
+        contiguous = np.array_equal(dof_ids, np.arange(dof_ids[0], dof_ids[0] + self.ndof))
+        if contiguous:
+            sl = slice(int(dof_ids[0]), int(dof_ids[0]) + self.ndof)
+            self._J = self._jac[:, sl]  # view: no copy per step
+            self._qvel = data.qvel[sl]
+            self._bias = data.qfrc_bias[sl]
+            self._q = data.qpos[
+                model.jnt_qposadr[model.dof_jntid[sl.start]] : model.jnt_qposadr[
+                    model.dof_jntid[sl.start]
+                ]
+                + self.ndof
+            ]
+        else:  # pragma: no cover - the Panda's dofs are contiguous
+            raise ValueError("arm dofs must be contiguous")
+        self._x = data.site_xpos[self.site_id]
+        self._xmat = data.site_xmat[self.site_id]
+        self._R = self._xmat.reshape(3, 3)  # view
+        # Targets and gains.
+        self.x_d = np.zeros(3)
+        self.quat_d = np.array([1.0, 0.0, 0.0, 0.0])
+        self.q_posture = np.zeros(self.ndof)
+        self.k = np.zeros(6)
+        self.d = np.zeros(6)
+        self.nullspace = np.zeros((self.ndof, self.ndof))
+        self.tau = np.zeros(self.ndof)
+        self.tau_prev = np.zeros(self.ndof)
+        # Scratch.
+        self._e = np.zeros(6)
+        self._xdot = np.zeros(6)
+        self._f = np.zeros(6)
+        self._quat = np.zeros(4)
+        self._rotvec = np.zeros(3)
+        self._tau_ns = np.zeros(self.ndof)
+        self._eye = np.eye(self.ndof)
+        self._lo = np.zeros(self.ndof)
+        self._hi = np.zeros(self.ndof)
+        self._tmp6 = np.zeros(6)
+        self._tmp7 = np.zeros(self.ndof)
+        self._neg_tau_max = -self.tau_max
+
+    # ---- per episode / per action ----------------------------------------------------------
+    def reset(self, x_d: np.ndarray, quat_d: np.ndarray, q_posture: np.ndarray,
+              tau_init: np.ndarray) -> None:
+        """New episode: target pose, null-space posture, last commanded torque (rate clamp)."""
+        self.x_d[:] = x_d
+        self.quat_d[:] = quat_d / np.linalg.norm(quat_d)
+        self.q_posture[:] = q_posture
+        self.tau_prev[:] = tau_init
+        self.tau[:] = tau_init
+
+    def set_gains(self, kx_star: float, ky_star: float) -> None:
+        """K = diag{Kx*, Ky*, Kz, r Kx*, r Ky*, 0} (S9) and D from S10 (+ rz damping)."""
+        r = self.rot_factor
+        self.k[:] = (kx_star, ky_star, self.kz, r * kx_star, r * ky_star, 0.0)
+        self.d[:] = damping_from_stiffness(self.k, self.zeta)
+        self.d[5] = self.rz_damping
+
+    def set_target(self, x_d: np.ndarray, kx_star: float, ky_star: float) -> None:
+        """One action (S13): new target position, gains, and the null-space projector from the
+        current Jacobian (held for the action period)."""
+        self.x_d[:] = x_d
+        self.set_gains(kx_star, ky_star)
+        self.update_nullspace()
+
+    def update_nullspace(self) -> None:
+        mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self.site_id)
+        J = self._J
+        # N = I - J^T (J J^T)^-1 J  (S11); (J^T)^+ N = 0: no static task-space wrench.
+        self.nullspace[:] = self._eye - J.T @ np.linalg.solve(J @ J.T, J)
+
+    # ---- per physics step ---------------------------------------------------------------------
+    def orientation_error(self) -> np.ndarray:
+        """Rotation vector (world axes) from the current site orientation to quat_d, with the
+        quaternion sign flip (shortest rotation)."""
+        q = self._quat
+        mujoco.mju_mat2Quat(q, self._xmat)
+        if np.dot(q, self.quat_d) < 0.0:
+            np.negative(q, out=q)
+        # mju_subQuat: q * quat(res) = quat_d, res in the current (site) frame -> rotate to world.
+        mujoco.mju_subQuat(self._rotvec, self.quat_d, q)
+        return self._R @ self._rotvec
+
+    def _rotvec_world(self) -> np.ndarray:
+        """Sign-flipped quaternion error as a rotation vector in the site frame."""
+        q = self._quat
+        mujoco.mju_mat2Quat(q, self._xmat)
+        if q @ self.quat_d < 0.0:
+            np.negative(q, out=q)
+        mujoco.mju_subQuat(self._rotvec, self.quat_d, q)
+        return self._rotvec
+
+    def compute(self) -> np.ndarray:
+        """Joint torques for the current state (after mj_step1); updates the rate-clamp memory."""
+        mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self.site_id)
+        J = self._J
+        e = self._e
+        np.subtract(self.x_d, self._x, out=e[:3])
+        np.dot(self._R, self._rotvec_world(), out=e[3:])
+        np.dot(J, self._qvel, out=self._xdot)
+        # F = K e + D (0 - xdot)
+        f = self._f
+        np.multiply(self.k, e, out=f)
+        np.multiply(self.d, self._xdot, out=self._tmp6)
+        f -= self._tmp6
+        tau = self.tau
+        np.dot(f, J, out=tau)  # J^T f
+        tau += self._bias
+        # Null-space posture (S11).
+        tn = self._tau_ns
+        np.subtract(self.q_posture, self._q, out=tn)
+        tn *= self.k_ns
+        np.multiply(self._qvel, self.d_ns, out=self._tmp7)
+        tn -= self._tmp7
+        np.dot(self.nullspace, tn, out=self._tmp7)
+        tau += self._tmp7
+        # Clamps: rate (1 Nm / ms), then magnitude (87 / 12 Nm).
+        np.subtract(self.tau_prev, self.dtau_max, out=self._lo)
+        np.add(self.tau_prev, self.dtau_max, out=self._hi)
+        np.maximum(tau, self._lo, out=tau)
+        np.minimum(tau, self._hi, out=tau)
+        np.maximum(tau, self._neg_tau_max, out=tau)
+        np.minimum(tau, self.tau_max, out=tau)
+        self.tau_prev[:] = tau
+        return tau

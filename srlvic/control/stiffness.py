@@ -1,0 +1,39 @@
+"""Action de-normalisation (S14), stiffness projection (S12) and the damping rule (S10)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Below this |dP| (m) the commanded direction is undefined; see `stiffness_projection`.
+_DP_EPS = 1e-9
+
+
+def denormalise_action(
+    action: np.ndarray, k_min: float, k_max: float, dp_max: float
+) -> tuple[float, float, float, float]:
+    """[-1, 1]^4 -> (Kx, Ky, dPx, dPy): K affine onto [k_min, k_max], dP onto [-dp_max, dp_max] (S14)."""
+    a = np.asarray(action, dtype=float)
+    kx = k_min + 0.5 * (a[0] + 1.0) * (k_max - k_min)
+    ky = k_min + 0.5 * (a[1] + 1.0) * (k_max - k_min)
+    return float(kx), float(ky), float(a[2] * dp_max), float(a[3] * dp_max)
+
+
+def stiffness_projection(kx: float, ky: float, dpx: float, dpy: float) -> tuple[float, float]:
+    """Stiffness projected along the commanded motion (S12, paper eq. 3).
+
+    With c = dPx/|dP| and s = dPy/|dP|:  Kx* = |Kx c| + |Ky s|,  Ky* = |Kx s| + |Ky c|.
+    |dP| -> 0: the direction is undefined (the limit depends on the approach angle), so for
+    |dP| < 1e-9 m the stiffness is returned unprojected, (Kx*, Ky*) = (Kx, Ky) -- the value of the
+    formula for a move along +x, and the stiffness the policy asked for.
+    """
+    n = float(np.hypot(dpx, dpy))
+    if n < _DP_EPS:
+        return float(kx), float(ky)
+    c, s = dpx / n, dpy / n
+    return abs(kx * c) + abs(ky * -s), abs(kx * s) + abs(ky * c)
+
+
+def damping_from_stiffness(k, zeta: float):
+    """Double-diagonal damping rule D_i = 2 zeta sqrt(K_i) (S10; unit-mass assumption, see
+    control_notes 2.4: the real damping ratio of the ~8 kg hand is lower)."""
+    return 2.0 * zeta * np.sqrt(np.asarray(k, dtype=float))

@@ -1,0 +1,94 @@
+"""Final-model test of a finished trial (S29, S34): `python -m srlvic.evaluate --run=TRIAL_DIR
+[--episodes=100] [--layout=NAME]`.
+
+Loads the trial's config from its config.json and its final checkpoint, and runs
+`srlvic.trainer.evaluate_policy` (deterministic, gate on). On the training layout the episodes are the
+same ones as the trainer's own final test (same episode seeds), so `evaluation.csv` is reproduced;
+`--layout=NAME` tests generalisation on another layout and writes `evaluation_<NAME>.csv`.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from srlvic import config_checks, records
+from srlvic.launch import DONE_FILE, LaunchError, fail, load_trial_config, parse_flags
+
+# The trainer's final test uses evaluation seeds (trial seed, 1, episode): reuse them.
+FINAL_TEST_SEED_BASE = (1,)
+
+
+def load_trial(run: str):
+    """(config, TrainState with the final checkpoint loaded) of a finished trial directory."""
+    from srlvic import trainer
+
+    config = load_trial_config(run)
+    if not os.path.exists(os.path.join(run, DONE_FILE)):
+        raise LaunchError(f"--run={run}: the trial has not finished (no {DONE_FILE}); relaunch it first")
+    checkpoint = os.path.join(run, trainer.CHECKPOINT)
+    if not os.path.isfile(checkpoint):
+        raise LaunchError(f"--run={run}: no final checkpoint {trainer.CHECKPOINT}")
+    state = trainer.TrainState(config)
+    state.load_state_dict(trainer.load_checkpoint(checkpoint))
+    return config, state
+
+
+def evaluate_run(run: str, episodes: int, layout: str | None = None) -> tuple[str, list[dict[str, Any]]]:
+    """Runs the test and writes evaluation.csv / evaluation_<layout>.csv; returns (path, rows)."""
+    from srlvic import trainer
+
+    config, state = load_trial(run)
+    name = "evaluation.csv"
+    if layout and layout != config.task.layout:
+        config.task.layout = layout
+        name = f"evaluation_{layout}.csv"
+    env = trainer._make_env(config, trainer.derived_seed(int(config.seed), trainer._EVAL_ENV))
+    rows = trainer.evaluate_policy(config, state.agents, env, episodes,
+                                   seed_base=FINAL_TEST_SEED_BASE)
+    path = os.path.join(run, name)
+    records.write_csv_atomic(path, rows, records.EVALUATION_COLUMNS)
+    return path, rows
+
+
+def _define_flags() -> None:
+    from absl import flags
+
+    flags.DEFINE_string("run", None, "Trial directory (DIR/<config.name>/seed_<n>/).")
+    flags.DEFINE_integer("episodes", 100, "Test episodes (S29: 100).")
+    flags.DEFINE_string("layout", None, "Another layout (tasks/layouts/<NAME>.json) to test on.")
+
+
+def main(argv: Sequence[str]) -> None:
+    from absl import flags
+
+    FLAGS = flags.FLAGS
+    if len(argv) > 1:
+        fail(f"unexpected arguments: {' '.join(argv[1:])}")
+    if not FLAGS.run:
+        fail("--run: required (a trial directory)")
+    if FLAGS.episodes < 1:
+        fail(f"--episodes={FLAGS.episodes}: must be an integer >= 1")
+    if FLAGS.layout is not None and FLAGS.layout not in config_checks.available_layouts():
+        fail(f"--layout={FLAGS.layout!r}: " + config_checks.layout_name(FLAGS.layout))
+    try:
+        path, rows = evaluate_run(FLAGS.run, FLAGS.episodes, FLAGS.layout)
+    except LaunchError as e:
+        fail(str(e))
+    n = len(rows)
+    succ = sum(bool(r["success"]) for r in rows)
+    viol = sum(bool(r["violation"]) for r in rows)
+    print(f"{path}: {n} episodes, {succ} successes, {viol} violations", file=sys.stderr)
+
+
+def run() -> None:
+    from absl import app
+
+    _define_flags()
+    app.run(main, flags_parser=parse_flags)
+
+
+if __name__ == "__main__":
+    run()

@@ -1,0 +1,583 @@
+"""The launcher (S36, S38): decides *how* an experiment runs, never *what* it is.
+
+    python -m srlvic.launch --config=experiments/srl_vic.py:quick --workdir=runs
+    python -m srlvic.launch --config=experiments/srl_vic.py:quick --workdir=runs --seeds=0-2
+    python -m srlvic.launch ... --seeds=0-2 --launcher=slurm --slurm_partition=P --slurm_time_min=T
+
+One trial = one seed of one experiment in `DIR/<config.name>/seed_<n>/`, run by
+`srlvic.trainer.run_trial`. A batch of seeds runs in a local process pool (spawn, one torch thread per
+worker) or through submitit (Slurm, or `submitit_local` for tests). Every value is validated before
+anything is created; a bad one exits with status 2 and one line on stderr naming the field.
+Relaunching is safe: finished trials (DONE marker) are skipped, interrupted ones resume, and a trial
+directory whose config hash differs is refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import ml_collections
+
+from srlvic import config_checks
+
+CONFIG_FILE = "config.json"
+DONE_FILE = "DONE"
+VERSION_PACKAGES = ("torch", "mujoco", "dm_control", "numpy", "ml_collections", "absl-py", "submitit")
+LAUNCHERS = ("local", "slurm", "submitit_local")
+
+
+class LaunchError(Exception):
+    """A problem with the command line or the run directory; str() is the one-line message."""
+
+
+# ----------------------------------------------------------------------------- run identity (S36)
+def _canonical(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _canonical(v) for k, v in value.items()}
+    if isinstance(value, (tuple, list)):
+        return [_canonical(v) for v in value]
+    return value
+
+
+def config_dict(config: ml_collections.ConfigDict) -> dict[str, Any]:
+    """The resolved config as plain JSON data (tuples become lists)."""
+    return _canonical(config.to_dict())
+
+
+def config_hash(config: ml_collections.ConfigDict | Mapping[str, Any]) -> str:
+    """sha256 of the canonical JSON of the whole resolved config, seed included (a trial's identity)."""
+    d = config_dict(config) if isinstance(config, ml_collections.ConfigDict) else _canonical(config)
+    text = json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def trial_dir(workdir: str, config: ml_collections.ConfigDict) -> str:
+    """S36: DIR/<config.name>/seed_<n>/."""
+    return os.path.join(workdir, config.name, f"seed_{config.seed}")
+
+
+def package_versions() -> dict[str, str | None]:
+    from importlib import metadata
+
+    versions: dict[str, str | None] = {"python": sys.version.split()[0]}
+    for name in VERSION_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+def git_commit() -> dict[str, Any] | None:
+    """The source tree's commit and whether it had uncommitted changes, or None outside git."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10
+        )
+        if commit.returncode != 0:
+            return None
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=root, capture_output=True, text=True, timeout=10,
+        )
+        return {"commit": commit.stdout.strip(), "dirty": bool(dirty.stdout.strip())}
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def run_record(config: ml_collections.ConfigDict) -> dict[str, Any]:
+    """S37 config.json: resolved config, its hash, package versions and the git commit."""
+    return {
+        "name": config.name,
+        "seed": config.seed,
+        "config_hash": config_hash(config),
+        "config": config_dict(config),
+        "versions": package_versions(),
+        "git": git_commit(),
+        "created_unix": time.time(),
+    }
+
+
+def write_json_atomic(path: str, data: Any) -> None:
+    try:
+        from srlvic.records import write_json_atomic as _write
+    except ImportError:  # records.py not there (yet): same temp file + os.replace contract
+        _write = None
+    if _write is not None:
+        _write(path, data)
+        return
+    tmp = f"{path}.tmp.{os.getpid()}"
+    with open(tmp, "w") as f:
+        json.dump(data, f, indent=2, sort_keys=True)
+        f.write("\n")
+    os.replace(tmp, path)
+
+
+def load_trial_config(run: str) -> ml_collections.ConfigDict:
+    """The resolved config of a trial directory, from its config.json (post-hoc tools, S29-S30)."""
+    path = os.path.join(run, CONFIG_FILE)
+    if not os.path.isfile(path):
+        raise LaunchError(f"--run={run}: no {CONFIG_FILE} there (not a trial directory)")
+    try:
+        with open(path) as f:
+            record = json.load(f)
+        config = ml_collections.ConfigDict(_tuples(record["config"]))
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise LaunchError(f"{path}: unreadable run record ({e})") from None
+    stored = record.get("config_hash")
+    if stored is not None and stored != config_hash(config):
+        raise LaunchError(f"{path}: config_hash does not match its config (edited by hand?)")
+    return config
+
+
+def _tuples(value: Any) -> Any:
+    """JSON lists back to the tuples the config declares (ml-collections overrides expect tuples)."""
+    if isinstance(value, dict):
+        return {k: _tuples(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return tuple(_tuples(v) for v in value)
+    return value
+
+
+def trial_state(path: str, config: ml_collections.ConfigDict) -> str:
+    """'new', 'done' or 'resume'; raises LaunchError if the directory holds another config (S36)."""
+    if not os.path.isdir(path):
+        return "new"
+    record_path = os.path.join(path, CONFIG_FILE)
+    if os.path.isfile(record_path):
+        try:
+            with open(record_path) as f:
+                stored = json.load(f).get("config_hash")
+        except (OSError, ValueError) as e:
+            raise LaunchError(f"{record_path}: unreadable ({e}); move the trial directory away") from e
+        expected = config_hash(config)
+        if stored != expected:
+            raise LaunchError(
+                f"{path} holds a different config (hash {str(stored)[:12]} != {expected[:12]}); "
+                "use another --workdir or config.name, or delete that trial directory"
+            )
+    if os.path.exists(os.path.join(path, DONE_FILE)):
+        return "done"
+    return "resume"
+
+
+# ----------------------------------------------------------------------------- seeds
+def parse_seeds(text: str) -> list[int]:
+    """'0,1,2', '0-2' or a mix ('0-2,5'); each seed a non-negative integer, no duplicates."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part:
+                lo, hi = (int(x) for x in part.split("-", 1))
+                if lo > hi:
+                    raise ValueError
+                seeds.extend(range(lo, hi + 1))
+            else:
+                seeds.append(int(part))
+    except ValueError:
+        raise LaunchError(f"--seeds={text!r}: must be seeds like 0,1,2 or 0-2") from None
+    if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds) or not seeds:
+        raise LaunchError(f"--seeds={text!r}: must be distinct non-negative integers like 0,1,2 or 0-2")
+    return seeds
+
+
+def with_seed(config: ml_collections.ConfigDict, seed: int) -> ml_collections.ConfigDict:
+    config = ml_collections.ConfigDict(config.to_dict())
+    config.seed = seed
+    return config
+
+
+# ----------------------------------------------------------------------------- running one trial
+def _progress_text(counters: Mapping[str, Any]) -> dict[str, Any]:
+    """The live counters shown beside a bar: cumulative successes, violations, recovery actions."""
+    def pick(key: str) -> Any:
+        return counters.get(key, "?")
+
+    return {"succ": pick("successes"), "viol": pick("violations"), "rec": pick("recovery_steps")}
+
+
+def _episodes_done(counters: Mapping[str, Any]) -> int | None:
+    """run_trial's counters: `episodes` = training episodes finished (srlvic.trainer._counts)."""
+    done = counters.get("episodes")
+    return done if isinstance(done, int) else None
+
+
+def prepare_trial(config: ml_collections.ConfigDict, path: str) -> None:
+    """Creates the trial directory and its config.json (once; a resumed trial keeps its record)."""
+    os.makedirs(path, exist_ok=True)
+    record_path = os.path.join(path, CONFIG_FILE)
+    if not os.path.isfile(record_path):
+        write_json_atomic(record_path, run_record(config))
+
+
+def run_one(
+    config_data: dict[str, Any],
+    path: str,
+    progress: Callable[[Mapping[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """Runs (or resumes) one trial; importable, so pool and submitit workers can call it."""
+    from srlvic import trainer
+
+    config = ml_collections.ConfigDict(_tuples(config_data))
+    prepare_trial(config, path)
+    summary = dict(trainer.run_trial(config, path, progress=progress) or {})
+    if summary.get("stopped"):
+        return summary
+    # S30: the safety-critic probe belongs to every finished Recovery RL trial (probe.csv, Fig. 9).
+    if (config.agent.algorithm == "recovery_rl" and int(config.protocol.probe_actions) > 0
+            and not os.path.exists(os.path.join(path, "probe.csv"))):
+        from srlvic.probe import probe_run
+
+        probe_run(path)
+    return summary
+
+
+def ensure_offline_dataset(config: ml_collections.ConfigDict, path: str) -> None:
+    """Collects the trial's offline dataset (S21) once, before a batch fans out.
+
+    Every trial of a batch shares one collection config, so without this each worker would collect
+    the same (seeded, identical) dataset at the same time; the trainer's cache then finds it.
+    """
+    if config.agent.algorithm != "recovery_rl":
+        return
+    from pathlib import Path
+
+    from srlvic import offline, trainer
+
+    dataset_dir = trainer._dataset_dir(config, Path(path))
+    npz, sidecar = offline.dataset_paths(dataset_dir, offline.collection_hash(config))
+    if npz.exists() and sidecar.exists():
+        return
+    print(f"[{config.name}] collecting the offline dataset once for the batch: {npz}", file=sys.stderr)
+    offline.load_or_collect(config, dataset_dir, lambda seed: trainer._make_env(config, seed))
+
+
+# Set in each pool worker by _init_worker: the queue the worker reports its progress on.
+_QUEUE = None
+
+
+def _init_worker(queue, threads: int) -> None:
+    global _QUEUE
+    _QUEUE = queue
+    import torch
+
+    torch.set_num_threads(threads)
+
+
+def _pool_task(config_data: dict[str, Any], path: str, seed: int) -> dict[str, Any]:
+    def report(counters: Mapping[str, Any]) -> None:
+        if _QUEUE is not None:
+            _QUEUE.put((seed, dict(counters)))
+
+    return run_one(config_data, path, progress=report)
+
+
+def _submitit_task(config_data: dict[str, Any], path: str) -> dict[str, Any]:
+    import torch
+
+    torch.set_num_threads(int(config_data["agent"]["torch_threads"]))
+    return run_one(config_data, path)
+
+
+# ----------------------------------------------------------------------------- ways to run a batch
+def _bar(config: ml_collections.ConfigDict, position: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(
+        total=config.protocol.episodes,
+        desc=f"{config.name} seed {config.seed}",
+        position=position,
+        unit="ep",
+        dynamic_ncols=True,
+        leave=True,
+        disable=not enabled,
+    )
+
+
+def _update_bar(bar, counters: Mapping[str, Any]) -> None:
+    done = _episodes_done(counters)
+    if done is not None:
+        bar.n = min(done, bar.total)
+    else:
+        bar.n += 1
+    bar.set_postfix(_progress_text(counters), refresh=True)
+
+
+def run_inline(config: ml_collections.ConfigDict, path: str, show_progress: bool) -> dict[str, Any]:
+    bar = _bar(config, 0, show_progress)
+    try:
+        return run_one(config_dict(config), path, progress=lambda c: _update_bar(bar, c))
+    finally:
+        bar.close()
+
+
+def run_pool(
+    trials: Sequence[tuple[ml_collections.ConfigDict, str]], workers: int, show_progress: bool
+) -> dict[int, dict[str, Any] | BaseException]:
+    """Local process pool (spawn: no forked torch/MuJoCo state), one tqdm line per trial."""
+    import multiprocessing as mp
+    import queue as queue_module
+    from concurrent.futures import ProcessPoolExecutor
+
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    threads = int(trials[0][0].agent.torch_threads)
+    bars = {cfg.seed: _bar(cfg, i, show_progress) for i, (cfg, _) in enumerate(trials)}
+    results: dict[int, dict[str, Any] | BaseException] = {}
+    os.environ.setdefault("OMP_NUM_THREADS", str(threads))  # inherited by the spawned workers
+    try:
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
+                                 initargs=(q, threads)) as pool:
+            futures = {
+                pool.submit(_pool_task, config_dict(cfg), path, cfg.seed): cfg.seed
+                for cfg, path in trials
+            }
+            pending = set(futures)
+            while pending:
+                try:
+                    seed, counters = q.get(timeout=0.5)
+                    _update_bar(bars[seed], counters)
+                except queue_module.Empty:
+                    pass
+                for fut in [f for f in pending if f.done()]:
+                    pending.discard(fut)
+                    seed = futures[fut]
+                    try:
+                        results[seed] = fut.result()
+                    except BaseException as e:  # a failed trial must not stop its siblings
+                        results[seed] = e
+            while True:  # counters still in the queue after the last result
+                try:
+                    seed, counters = q.get_nowait()
+                    _update_bar(bars[seed], counters)
+                except queue_module.Empty:
+                    break
+    finally:
+        for bar in bars.values():
+            bar.close()
+    return results
+
+
+def run_submitit(
+    trials: Sequence[tuple[ml_collections.ConfigDict, str]],
+    launcher: str,
+    folder: str,
+    partition: str | None,
+    time_min: int,
+    cpus: int,
+) -> dict[int, dict[str, Any] | BaseException]:
+    """Slurm (or submitit's local executor) jobs, one per trial; prints one line per finished trial."""
+    import submitit
+
+    executor = submitit.AutoExecutor(folder=folder, cluster="local" if launcher == "submitit_local" else "slurm")
+    params: dict[str, Any] = {"timeout_min": time_min, "cpus_per_task": cpus, "name": trials[0][0].name}
+    if launcher == "slurm" and partition:
+        params["slurm_partition"] = partition
+    executor.update_parameters(**params)
+    jobs = {}
+    with executor.batch():
+        for cfg, path in trials:
+            jobs[cfg.seed] = executor.submit(_submitit_task, config_dict(cfg), path)
+    for seed, job in jobs.items():
+        print(f"[{trials[0][0].name}] seed {seed}: submitted job {job.job_id}", file=sys.stderr)
+    results: dict[int, dict[str, Any] | BaseException] = {}
+    for seed, job in jobs.items():
+        try:
+            results[seed] = job.result()
+        except BaseException as e:
+            results[seed] = e
+        print(f"[{trials[0][0].name}] seed {seed}: {_summary_line(results[seed])}", file=sys.stderr)
+    return results
+
+
+def _summary_line(result: dict[str, Any] | BaseException) -> str:
+    if isinstance(result, BaseException):
+        return f"FAILED: {type(result).__name__}: {str(result).strip().splitlines()[-1:] or ''}"
+    keys = ("episodes", "successes", "violations", "recovery_steps", "wall_time_s", "status")
+    shown = {k: result[k] for k in keys if k in result}
+    return "done " + " ".join(f"{k}={v}" for k, v in (shown or result).items())
+
+
+# ----------------------------------------------------------------------------- command line
+def _define_flags() -> None:
+    from absl import flags
+    from ml_collections import config_flags
+
+    config_flags.DEFINE_config_file(
+        "config", None, "Experiment file, optionally with a variant: experiments/srl_vic.py:quick.",
+        lock_config=True,
+    )
+    flags.DEFINE_string("workdir", None, "Root of the run directories (DIR/<config.name>/seed_<n>/).")
+    flags.DEFINE_string("seeds", None, "Seeds to run as a batch: 0,1,2 or 0-2 (default: config.seed).")
+    flags.DEFINE_enum("launcher", "local", LAUNCHERS,
+                      "local: in-process / local process pool; slurm: submitit on Slurm; "
+                      "submitit_local: submitit's local executor (for tests).")
+    flags.DEFINE_integer("workers", 0, "Local pool size (0 = min(cores, trials)).")
+    flags.DEFINE_string("slurm_partition", None, "Slurm partition.")
+    flags.DEFINE_integer("slurm_time_min", 24 * 60, "Slurm time limit per trial, minutes.")
+    flags.DEFINE_integer("slurm_cpus", 2, "CPUs per Slurm task.")
+    flags.DEFINE_boolean("progress", True, "Show tqdm progress bars.")
+
+
+def fail(message: str) -> None:
+    """One line on stderr, exit status 2, no traceback (S38)."""
+    print(f"error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def _last_line(text: str) -> str:
+    lines = [ln.strip() for ln in str(text).strip().splitlines() if ln.strip()]
+    return lines[-1] if lines else ""
+
+
+def _unknown_override(argv: Sequence[str]) -> str | None:
+    """Names the first --config.a.b override whose field the (un-overridden) config lacks."""
+    import importlib.util
+
+    path, variant, overrides = None, None, []
+    for arg in argv[1:]:
+        if arg.startswith("--config=") or arg.startswith("-config="):
+            spec = arg.split("=", 1)[1]
+            path, _, variant = spec.partition(":")
+        elif arg.lstrip("-").startswith(("config.", "noconfig.")):
+            overrides.append(arg.lstrip("-").split("=", 1)[0].removeprefix("no"))
+    if not path or not os.path.isfile(path):
+        return None
+    try:
+        spec = importlib.util.spec_from_file_location("_srlvic_config_probe", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        config = module.get_config(variant) if variant else module.get_config()
+    except Exception:
+        return None
+    for name in overrides:
+        node: Any = config
+        parts = name.split(".")[1:]
+        for depth, key in enumerate(parts):
+            if not isinstance(node, ml_collections.ConfigDict) or key not in node:
+                parent = ".".join(["config", *parts[:depth]])
+                known = sorted(node.keys()) if isinstance(node, ml_collections.ConfigDict) else []
+                hint = f" ({parent} has: {', '.join(known)})" if known else ""
+                return f"--{name}: unknown config field{hint}"
+            node = node[key]
+    return None
+
+
+def parse_flags(argv: list[str]) -> list[str]:
+    """absl's parser, with every flag or config error turned into one line and exit status 2."""
+    from absl import flags
+
+    try:
+        return flags.FLAGS(argv)
+    except flags.Error as e:
+        lines = [ln for ln in str(e).strip().splitlines() if ln.strip()]
+        if len(lines) > 1:  # an experiment file's own traceback: the flag, then the final error
+            fail(f"{lines[0].split(': ')[0]}: {lines[-1].strip()}")
+        fail(_last_line(str(e)) or type(e).__name__)
+    except (AttributeError, KeyError, TypeError, ValueError) as e:  # ml-collections override errors
+        fail(_unknown_override(argv) or f"bad config override: {_last_line(str(e))}")
+    return []
+
+
+def _resolve(argv: Sequence[str]):
+    """Everything the command line says, validated, before anything touches the disk."""
+    from absl import flags
+
+    FLAGS = flags.FLAGS
+    if len(argv) > 1:
+        raise LaunchError(f"unexpected arguments: {' '.join(argv[1:])}")
+    if FLAGS["config"].value is None and not FLAGS["config"].present:
+        raise LaunchError("--config: required (e.g. --config=experiments/srl_vic.py:quick)")
+    try:
+        config = FLAGS.config
+    except Exception as e:  # missing or broken experiment file
+        raise LaunchError(f"--config: {_last_line(str(e))}") from None
+    if config is None:
+        raise LaunchError("--config: required (e.g. --config=experiments/srl_vic.py:quick)")
+    if not isinstance(config, ml_collections.ConfigDict):  # config_flags' stand-in for a failed load
+        try:
+            config.to_dict()
+        except Exception as e:
+            raise LaunchError(f"--config: {_last_line(str(e))}") from None
+        raise LaunchError("--config: the experiment file's get_config() must return a ConfigDict")
+    if not FLAGS.workdir:
+        raise LaunchError("--workdir: required (root of the run directories)")
+    if FLAGS.workers < 0:
+        raise LaunchError(f"--workers={FLAGS.workers}: must be >= 0 (0 = min(cores, trials))")
+    if FLAGS.launcher == "slurm" and not FLAGS.slurm_partition:
+        raise LaunchError("--slurm_partition: required with --launcher=slurm")
+    if FLAGS.slurm_time_min < 1:
+        raise LaunchError(f"--slurm_time_min={FLAGS.slurm_time_min}: must be >= 1")
+    if FLAGS.slurm_cpus < 1:
+        raise LaunchError(f"--slurm_cpus={FLAGS.slurm_cpus}: must be >= 1")
+    try:
+        config_checks.validate(config)
+    except config_checks.ConfigError as e:
+        raise LaunchError(str(e)) from None
+    seeds = parse_seeds(FLAGS.seeds) if FLAGS.seeds is not None else [int(config.seed)]
+    trials = []
+    for seed in seeds:
+        cfg = with_seed(config, seed)
+        path = trial_dir(FLAGS.workdir, cfg)
+        trials.append((cfg, path, trial_state(path, cfg)))
+    return config, trials
+
+
+def main(argv: Sequence[str]) -> None:
+    from absl import flags
+
+    FLAGS = flags.FLAGS
+    try:
+        config, trials = _resolve(argv)
+    except LaunchError as e:
+        fail(str(e))
+    to_run = []
+    for cfg, path, state in trials:
+        if state == "done":
+            print(f"[{cfg.name}] seed {cfg.seed}: finished already ({path}), skipped", file=sys.stderr)
+        else:
+            if state == "resume":
+                print(f"[{cfg.name}] seed {cfg.seed}: resuming {path}", file=sys.stderr)
+            to_run.append((cfg, path))
+    if not to_run:
+        return
+    start = time.time()
+    if len(to_run) == 1 and FLAGS.launcher == "local" and FLAGS.seeds is None:
+        cfg, path = to_run[0]
+        results = {cfg.seed: run_inline(cfg, path, FLAGS.progress)}
+    elif FLAGS.launcher == "local":
+        ensure_offline_dataset(*to_run[0])
+        workers = FLAGS.workers or min(os.cpu_count() or 1, len(to_run))
+        results = run_pool(to_run, min(workers, len(to_run)), FLAGS.progress)
+    else:
+        if FLAGS.launcher == "submitit_local":  # on Slurm the first job to miss the cache collects
+            ensure_offline_dataset(*to_run[0])
+        folder = os.path.join(FLAGS.workdir, "submitit", config.name)
+        results = run_submitit(to_run, FLAGS.launcher, folder, FLAGS.slurm_partition,
+                               FLAGS.slurm_time_min, FLAGS.slurm_cpus)
+    failed = [seed for seed, r in results.items() if isinstance(r, BaseException)]
+    for cfg, _ in to_run:
+        print(f"[{cfg.name}] seed {cfg.seed}: {_summary_line(results[cfg.seed])}", file=sys.stderr)
+    print(f"[{config.name}] {len(to_run)} trial(s) in {time.time() - start:.1f} s", file=sys.stderr)
+    if failed:
+        sys.exit(1)
+
+
+def run() -> None:
+    from absl import app
+
+    _define_flags()
+    app.run(main, flags_parser=parse_flags)
+
+
+if __name__ == "__main__":
+    run()

@@ -1,0 +1,32 @@
+"""Fixed observation scaling (S19): obs / constant, never running statistics.
+
+obs9 = [Fx, Fy, Fz, Tx, Ty, Tz, Px, Py, Pz] (N, Nm, m) -> divided by
+[force_scale x3, torque_scale x3, position_scale x3]. The safety critic and recovery policy read the
+first six scaled entries (the wrench, S15).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+WRENCH_DIM = 6
+
+
+class ObsScaler:
+    def __init__(self, force_scale: float, torque_scale: float, position_scale: float):
+        scales = (force_scale, torque_scale, position_scale)
+        if min(scales) <= 0:
+            raise ValueError(f"observation scales must be > 0, got {scales}")
+        self.scale = np.repeat(np.asarray(scales, dtype=np.float64), 3)
+
+    def __call__(self, obs9: np.ndarray) -> np.ndarray:
+        """Scaled observation(s), float32, same shape as obs9 (..., 9)."""
+        obs9 = np.asarray(obs9, dtype=np.float64)
+        if obs9.shape[-1] != 9:
+            raise ValueError(f"expected (..., 9) observations, got shape {obs9.shape}")
+        return (obs9 / self.scale).astype(np.float32)
+
+    @staticmethod
+    def wrench(obs_scaled9: np.ndarray) -> np.ndarray:
+        """The scaled 6-D wrench of a scaled observation (S15)."""
+        return np.asarray(obs_scaled9)[..., :WRENCH_DIM]

@@ -1,0 +1,126 @@
+"""Safety-critic probe (S30, paper Fig. 9): `python -m srlvic.probe --run=TRIAL_DIR`.
+
+`protocol.probe_actions` single random actions, each from a reset to a random start point (one of the
+layout's offline points plus uniform `protocol.probe_noise`), with a random direction, move size and
+stiffness (the scripted move of S21). For each: the trained critic's risk of that action on the start
+observation's wrench (max over the twin heads, as the gate judges it) and what the action then did
+(|F| at the end of the action, violation). Writes probe.csv:
+probe, start_x, start_y, kx, ky, dpx, dpy, k_norm, dp_norm, risk, force_norm, violation
+(m, N/m, N; kx, ky are the commanded stiffness before the projection of S12).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from srlvic import records
+from srlvic.launch import LaunchError, fail, parse_flags
+
+PROBE_CSV = "probe.csv"
+PROBE_COLUMNS = (
+    "probe", "start_x", "start_y", "kx", "ky", "dpx", "dpy", "k_norm", "dp_norm", "risk",
+    "force_norm", "violation",
+)
+# Seed purpose of the probe (independent of the trainer's training / evaluation streams).
+_PROBE = 30
+
+
+def physical_action(task_cfg, action: np.ndarray) -> np.ndarray:
+    """Normalised [Kx, Ky, dPx, dPy] in [-1, 1] -> N/m, N/m, m, m (S14; S25 holds a constant K)."""
+    from srlvic.control.stiffness import denormalise_action
+
+    kx, ky, dpx, dpy = denormalise_action(action, task_cfg.k_min, task_cfg.k_max, task_cfg.dp_max)
+    if task_cfg.constant_stiffness > 0:
+        kx = ky = float(task_cfg.constant_stiffness)
+    return np.array([kx, ky, dpx, dpy])
+
+
+def probe_rows(config, safety_critic, env, n: int, rng: np.random.Generator) -> list[dict[str, Any]]:
+    import torch
+
+    from srlvic.obs import ObsScaler
+    from srlvic.offline import random_move
+
+    a = config.agent
+    scaler = ObsScaler(a.force_scale, a.torque_scale, a.position_scale)
+    points = np.asarray(env.layout.offline_points(int(config.offline.num_points)), dtype=np.float64)
+    noise = float(config.protocol.probe_noise)
+    rows = []
+    for i in range(int(n)):
+        start = points[rng.integers(len(points))] + rng.uniform(-noise, noise, size=2)
+        obs = env.reset(start_xy=start)
+        action = random_move(rng)
+        with torch.inference_mode():
+            w = torch.as_tensor(ObsScaler.wrench(scaler(obs)), dtype=torch.float32)[None]
+            risk = float(safety_critic.risk(w, torch.as_tensor(action, dtype=torch.float32)[None])[0])
+        _, _, _, _, info = env.step(action)
+        kx, ky, dpx, dpy = physical_action(config.task, action)
+        rows.append({
+            "probe": i, "start_x": float(obs[6]), "start_y": float(obs[7]),
+            "kx": kx, "ky": ky, "dpx": dpx, "dpy": dpy,
+            "k_norm": float(np.hypot(kx, ky)), "dp_norm": float(np.hypot(dpx, dpy)),
+            "risk": risk, "force_norm": float(info["force_norm"]),
+            "violation": bool(info["violation"]),
+        })
+    return rows
+
+
+def probe_run(run: str, n: int | None = None) -> tuple[str, list[dict[str, Any]]]:
+    """Probes a finished trial's safety critic and writes probe.csv; returns (path, rows)."""
+    from srlvic import trainer
+    from srlvic.evaluate import load_trial
+
+    config, state = load_trial(run)
+    if state.agents.safety_critic is None:
+        raise LaunchError(
+            f"--run={run}: config.agent.algorithm={config.agent.algorithm!r} has no safety critic to probe"
+        )
+    seed = int(config.seed)
+    env = trainer._make_env(config, trainer.derived_seed(seed, _PROBE))
+    rng = np.random.default_rng(trainer.derived_seed(seed, _PROBE, 1))
+    n = int(config.protocol.probe_actions) if n is None else int(n)
+    rows = probe_rows(config, state.agents.safety_critic, env, n, rng)
+    path = os.path.join(run, PROBE_CSV)
+    records.write_csv_atomic(path, rows, PROBE_COLUMNS)
+    return path, rows
+
+
+def _define_flags() -> None:
+    from absl import flags
+
+    flags.DEFINE_string("run", None, "Trial directory (DIR/<config.name>/seed_<n>/).")
+    flags.DEFINE_integer("actions", None, "Probe actions (default: the trial's protocol.probe_actions).")
+
+
+def main(argv: Sequence[str]) -> None:
+    from absl import flags
+
+    FLAGS = flags.FLAGS
+    if len(argv) > 1:
+        fail(f"unexpected arguments: {' '.join(argv[1:])}")
+    if not FLAGS.run:
+        fail("--run: required (a trial directory)")
+    if FLAGS.actions is not None and FLAGS.actions < 1:
+        fail(f"--actions={FLAGS.actions}: must be an integer >= 1")
+    try:
+        path, rows = probe_run(FLAGS.run, FLAGS.actions)
+    except LaunchError as e:
+        fail(str(e))
+    viol = sum(r["violation"] for r in rows)
+    print(f"{path}: {len(rows)} probe actions, {viol} violations", file=sys.stderr)
+
+
+def run() -> None:
+    from absl import app
+
+    _define_flags()
+    app.run(main, flags_parser=parse_flags)
+
+
+if __name__ == "__main__":
+    run()

@@ -1,0 +1,204 @@
+"""Run records of one trial, written atomically (SPEC S37).
+
+Every file goes through a temporary file in the target's own directory, is fsync'ed and then moved
+over the target with `os.replace`, so a reader (or a crash) never sees a half-written CSV, JSON or
+checkpoint. `TrialRecords` keeps the per-episode, per-evaluation and per-step rows in memory and
+rewrites each CSV whole after every change: at <= 1500 rows per trial that is cheap, and it makes a
+resume a plain "reload, truncate to the checkpoint's episode, carry on".
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import IO, Any
+
+# S37: column orders, exactly as the spec lists them.
+EPISODE_COLUMNS: tuple[str, ...] = (
+    "seed", "episode", "steps", "return", "success", "violation", "left_entrance",
+    "recovery_steps", "progress_m", "sim_time_s", "wall_time_s",
+)
+EVAL_COLUMNS: tuple[str, ...] = EPISODE_COLUMNS + ("train_episode",)
+EVALUATION_COLUMNS: tuple[str, ...] = EPISODE_COLUMNS
+STEP_COLUMNS: tuple[str, ...] = (
+    "episode", "step", "px", "py", "pz", "fx", "fy", "fz", "tx", "ty", "tz",
+    "kx_star", "ky_star", "dpx", "dpy", "risk", "recovery", "reward",
+)
+PRETRAIN_COLUMNS: tuple[str, ...] = ("update", "q_risk_loss", "recovery_loss")
+
+EPISODES_CSV = "episodes.csv"
+EVALS_CSV = "evals.csv"
+EVALUATION_CSV = "evaluation.csv"
+STEPS_CSV = "steps.csv"
+PRETRAIN_CSV = "pretrain.csv"
+
+
+def write_atomic(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> None:
+    """Calls `write(file)` on a temp file beside `path`, fsyncs it and renames it onto `path`.
+
+    Two processes writing the same path each use their own temp file; the last rename wins and
+    neither can leave a partial file behind.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> None:
+    write_atomic(path, lambda f: f.write(text.encode("utf-8")))
+
+
+def _json_default(obj: Any) -> Any:
+    # numpy scalars / arrays and paths, without importing numpy here.
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")
+
+
+def write_json_atomic(path: str | os.PathLike, obj: Any) -> None:
+    """JSON with sorted keys and a trailing newline, written atomically."""
+    text = json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n"
+    write_text_atomic(path, text)
+
+
+def _cell(value: Any) -> Any:
+    """Booleans as 0/1 (pandas reads them as ints); floats via repr so they round-trip exactly."""
+    if isinstance(value, bool):
+        return int(value)
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+        value = value.item()  # numpy scalar
+        if isinstance(value, bool):
+            return int(value)
+    if isinstance(value, float) and math.isnan(value):
+        return ""
+    return value
+
+
+def write_csv_atomic(
+    path: str | os.PathLike, rows: Iterable[Mapping[str, Any]] | Any, columns: Sequence[str]
+) -> None:
+    """Writes `rows` (dicts or a DataFrame) as CSV with exactly `columns`, in that order.
+
+    A row missing a column is an error (records must be complete); extra keys are ignored.
+    """
+    if hasattr(rows, "to_dict") and hasattr(rows, "columns"):  # pandas DataFrame
+        rows = rows.to_dict(orient="records")
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for i, row in enumerate(rows):
+        missing = [c for c in columns if c not in row]
+        if missing:
+            raise KeyError(f"{Path(path).name}: row {i} lacks columns {missing}")
+        writer.writerow([_cell(row[c]) for c in columns])
+    write_text_atomic(path, buf.getvalue())
+
+
+def read_csv_rows(path: str | os.PathLike) -> list[dict[str, str]]:
+    """Rows of a CSV written by `write_csv_atomic`, cells kept as their exact text."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+class TrialRecords:
+    """In-memory rows of one trial plus the writers of episodes.csv, evals.csv and steps.csv (S37).
+
+    Episode indices are 0-based. Reloaded rows keep the exact text of each cell, so a resumed trial
+    rewrites the earlier rows byte for byte.
+    """
+
+    def __init__(self, trial_dir: str | os.PathLike):
+        self.trial_dir = Path(trial_dir)
+        self.episodes: list[dict[str, Any]] = []
+        self.evals: list[dict[str, Any]] = []
+        self.steps: list[dict[str, Any]] = []
+
+    # -- appending -------------------------------------------------------------------------------
+    def add_episode(self, row: Mapping[str, Any]) -> None:
+        self.episodes.append(dict(row))
+        write_csv_atomic(self.trial_dir / EPISODES_CSV, self.episodes, EPISODE_COLUMNS)
+
+    def add_evals(self, rows: Iterable[Mapping[str, Any]]) -> None:
+        self.evals.extend(dict(r) for r in rows)
+        write_csv_atomic(self.trial_dir / EVALS_CSV, self.evals, EVAL_COLUMNS)
+
+    def add_steps(self, rows: Iterable[Mapping[str, Any]]) -> None:
+        self.steps.extend(dict(r) for r in rows)
+        write_csv_atomic(self.trial_dir / STEPS_CSV, self.steps, STEP_COLUMNS)
+
+    def write_all(self) -> None:
+        """(Re)writes all three files, also the empty ones (header only)."""
+        write_csv_atomic(self.trial_dir / EPISODES_CSV, self.episodes, EPISODE_COLUMNS)
+        write_csv_atomic(self.trial_dir / EVALS_CSV, self.evals, EVAL_COLUMNS)
+        write_csv_atomic(self.trial_dir / STEPS_CSV, self.steps, STEP_COLUMNS)
+
+    # -- resume ----------------------------------------------------------------------------------
+    def load(self) -> TrialRecords:
+        self.episodes = read_csv_rows(self.trial_dir / EPISODES_CSV)
+        self.evals = read_csv_rows(self.trial_dir / EVALS_CSV)
+        self.steps = read_csv_rows(self.trial_dir / STEPS_CSV)
+        return self
+
+    def truncate(self, num_episodes: int) -> None:
+        """Keeps the records of training episodes 0..num_episodes-1 (and the evaluations that
+        followed them), drops the rest, and rewrites the files."""
+        self.episodes = [r for r in self.episodes if int(r["episode"]) < num_episodes]
+        self.evals = [r for r in self.evals if int(r["train_episode"]) < num_episodes]
+        self.steps = [r for r in self.steps if int(r["episode"]) < num_episodes]
+        self.write_all()
+
+
+class ScalarLog:
+    """TensorBoard scalars under trial_dir/tb, created lazily.
+
+    On resume, `purge_step` drops events the interrupted run wrote after its last checkpoint.
+    """
+
+    def __init__(self, log_dir: str | os.PathLike, purge_step: int | None = None):
+        self.log_dir = Path(log_dir)
+        self.purge_step = purge_step
+        self._writer = None
+
+    def _get(self):
+        if self._writer is None:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._writer = SummaryWriter(str(self.log_dir), purge_step=self.purge_step)
+        return self._writer
+
+    def scalars(self, values: Mapping[str, float], step: int) -> None:
+        w = self._get()
+        for tag, value in values.items():
+            w.add_scalar(tag, float(value), step)
+
+    def flush(self) -> None:
+        if self._writer is not None:
+            self._writer.flush()
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None

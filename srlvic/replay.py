@@ -1,0 +1,197 @@
+"""Replay buffers in preallocated float32 numpy rings (S16, S19).
+
+- `ReplayBuffer`: the task buffer (obs, act, rew, next_obs, mask), uniform sampling with replacement.
+- `ConstraintBuffer`: the safety buffer (obs, act, cost, next_obs, mask) with full 9-D observations
+  (S16: a' comes from the task policy on s'). It keeps the violating (cost > 0) and safe slot indices
+  incrementally, so a batch holds exactly int(batch * pos_fraction) violating transitions, drawn without
+  replacement, and the rest safe ones (also without replacement). pos_fraction <= 0 means uniform
+  sampling over everything (Recovery RL's pos_fraction = -1).
+
+mask = 1 - terminal (a time-limit cut is not terminal). `sample` needs an explicit
+`np.random.Generator`, so batch order is part of the trainer's seeded state. `state_dict` keeps only
+the filled part of each array.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+
+class _Ring:
+    """Fixed-capacity columns; subclasses name them in FIELDS with their widths."""
+
+    FIELDS: tuple[str, ...] = ()
+
+    def __init__(self, capacity: int, widths: dict[str, int | None]):  # None: a scalar column
+        if capacity <= 0:
+            raise ValueError(f"capacity must be > 0, got {capacity}")
+        self.capacity = int(capacity)
+        self._widths = widths
+        self._data = {
+            k: np.zeros((self.capacity,) if w is None else (self.capacity, w), dtype=np.float32)
+            for k, w in widths.items()
+        }
+        self.ptr = 0  # next slot to write
+        self.size = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def _write(self, slot: int, values: dict) -> None:
+        for k, arr in self._data.items():
+            arr[slot] = values[k]
+
+    def push(self, *values) -> None:
+        slot = self.ptr
+        self._before_overwrite(slot)
+        self._write(slot, dict(zip(self.FIELDS, values, strict=True)))
+        self._after_write(slot)
+        self.ptr = (self.ptr + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
+    def extend(self, arrays: dict[str, np.ndarray]) -> None:
+        """Bulk append (offline data); a chunk that would wrap the ring is pushed row by row."""
+        n = len(arrays[self.FIELDS[0]])
+        if self.ptr + n <= self.capacity and self.size == self.ptr:  # not wrapped: one slice copy
+            sl = slice(self.ptr, self.ptr + n)
+            for k, arr in self._data.items():
+                arr[sl] = np.asarray(arrays[k], dtype=np.float32).reshape(arr[sl].shape)
+            self._after_extend(self.ptr, self.ptr + n)
+            self.ptr = (self.ptr + n) % self.capacity
+            self.size += n
+        else:
+            for i in range(n):
+                self.push(*(arrays[k][i] for k in self.FIELDS))
+
+    def _batch(self, idx: np.ndarray) -> dict[str, torch.Tensor]:
+        return {k: torch.from_numpy(arr[idx]) for k, arr in self._data.items()}
+
+    # Hooks for the constraint buffer's index bookkeeping.
+    def _before_overwrite(self, slot: int) -> None:
+        pass
+
+    def _after_write(self, slot: int) -> None:
+        pass
+
+    def _after_extend(self, start: int, stop: int) -> None:
+        pass
+
+    def state_dict(self) -> dict:
+        return {
+            "capacity": self.capacity,
+            "ptr": self.ptr,
+            "size": self.size,
+            **{k: arr[: self.size].copy() for k, arr in self._data.items()},
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        if state["capacity"] != self.capacity:
+            raise ValueError(f"buffer capacity {self.capacity} != saved {state['capacity']}")
+        self.size, self.ptr = int(state["size"]), int(state["ptr"])
+        for k, arr in self._data.items():
+            arr[: self.size] = state[k]
+        self._rebuild_index()
+
+    def _rebuild_index(self) -> None:
+        pass
+
+
+class ReplayBuffer(_Ring):
+    """S19 task buffer: (obs, act, rew, next_obs, mask)."""
+
+    FIELDS = ("obs", "act", "rew", "next_obs", "mask")
+
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int):
+        super().__init__(
+            capacity, {"obs": obs_dim, "act": act_dim, "rew": None, "next_obs": obs_dim, "mask": None}
+        )
+
+    def can_sample(self, batch_size: int) -> bool:
+        return self.size >= batch_size
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        return self._batch(rng.integers(0, self.size, size=batch_size))
+
+
+class ConstraintBuffer(_Ring):
+    """S16 safety buffer: (obs9, act, cost, next_obs9, mask), pos_fraction batches."""
+
+    FIELDS = ("obs", "act", "cost", "next_obs", "mask")
+
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int, pos_fraction: float):
+        super().__init__(
+            capacity, {"obs": obs_dim, "act": act_dim, "cost": None, "next_obs": obs_dim, "mask": None}
+        )
+        if pos_fraction >= 1.0:
+            raise ValueError(f"pos_fraction must be < 1, got {pos_fraction}")
+        self.pos_fraction = pos_fraction
+        # Two index sets (violating = 0, safe = 1) as dense arrays with swap-remove: _members[s][:n[s]]
+        # lists the slots of set s, _where[slot] is the slot's position in its set.
+        self._members = np.zeros((2, self.capacity), dtype=np.int64)
+        self._count = [0, 0]
+        self._set_of = np.full(self.capacity, -1, dtype=np.int8)
+        self._where = np.zeros(self.capacity, dtype=np.int64)
+
+    @property
+    def num_violations(self) -> int:
+        return self._count[0]
+
+    def _add(self, slot: int) -> None:
+        s = 0 if self._data["cost"][slot] > 0 else 1
+        self._members[s, self._count[s]] = slot
+        self._where[slot] = self._count[s]
+        self._set_of[slot] = s
+        self._count[s] += 1
+
+    def _before_overwrite(self, slot: int) -> None:
+        s = self._set_of[slot]
+        if s < 0:
+            return
+        last = self._members[s, self._count[s] - 1]
+        pos = self._where[slot]
+        self._members[s, pos] = last
+        self._where[last] = pos
+        self._count[s] -= 1
+        self._set_of[slot] = -1
+
+    def _after_write(self, slot: int) -> None:
+        self._add(slot)
+
+    def _after_extend(self, start: int, stop: int) -> None:
+        slots = np.arange(start, stop)
+        violating = self._data["cost"][start:stop] > 0
+        for s, chosen in ((0, slots[violating]), (1, slots[~violating])):
+            n = self._count[s]
+            self._members[s, n : n + len(chosen)] = chosen
+            self._where[chosen] = np.arange(n, n + len(chosen))
+            self._set_of[chosen] = s
+            self._count[s] = n + len(chosen)
+
+    def _rebuild_index(self) -> None:
+        self._count = [0, 0]
+        self._set_of[:] = -1
+        self._after_extend(0, self.size)
+
+    def _split(self, batch_size: int) -> tuple[int, int]:
+        n_pos = int(batch_size * self.pos_fraction) if self.pos_fraction > 0 else 0
+        return n_pos, batch_size - n_pos
+
+    def can_sample(self, batch_size: int) -> bool:
+        if self.pos_fraction <= 0:
+            return self.size >= batch_size
+        n_pos, n_safe = self._split(batch_size)
+        return self._count[0] >= n_pos and self._count[1] >= n_safe
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        if not self.can_sample(batch_size):
+            raise ValueError(
+                f"cannot draw a batch of {batch_size} at pos_fraction {self.pos_fraction}: "
+                f"{self._count[0]} violating and {self._count[1]} safe transitions stored"
+            )
+        if self.pos_fraction <= 0:
+            return self._batch(rng.choice(self.size, size=batch_size, replace=False))
+        n_pos, n_safe = self._split(batch_size)
+        pos = self._members[0, rng.choice(self._count[0], size=n_pos, replace=False)]
+        safe = self._members[1, rng.choice(self._count[1], size=n_safe, replace=False)]
+        return self._batch(np.concatenate([pos, safe]))

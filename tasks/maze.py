@@ -1,0 +1,76 @@
+"""Maze arena built from a layout (S3).
+
+The arena is the composer root entity: a table (box) whose top is the maze floor, and the maze walls
+as static box geoms in one jointless body (dm_control locomotion mazes use the same pattern; static
+pairs cost nothing). The maze frame (origin at the entrance centre, on the floor, +y into the maze
+for the default layouts) sits at `maze_origin + (0, 0, table_height)` in the robot base frame, with
+its axes parallel to the base frame's. Walls are `wall_height` tall and `wall_thickness` thick; the
+channel is `channel_width` wide; every turn has an outer-corner chamfer (`tasks/layouts.py`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from dm_control import composer, mjcf
+
+from tasks.layouts import Layout
+
+
+class MazeArena(composer.Arena):
+    """Table + maze walls from a `Layout` (S3); also the scene root (lights, options)."""
+
+    def _build(
+        self,
+        layout: Layout,
+        maze_origin: Sequence[float],
+        table_height: float,
+        wall_height: float,
+        physics_timestep: float,
+        name: str = "maze",
+    ) -> None:
+        super()._build(name=name)
+        root = self._mjcf_root
+        self.layout = layout
+        self.origin = np.array(
+            [maze_origin[0], maze_origin[1], maze_origin[2] + table_height], dtype=float
+        )
+        # S9: 1 ms physics; implicitfast integrates joint-level terms implicitly (control_notes 1.3).
+        root.option.timestep = physics_timestep
+        root.option.integrator = "implicitfast"
+        root.visual.headlight.ambient = (0.4, 0.4, 0.4)
+        root.worldbody.add("light", pos=(0.5, 0.0, 2.0), dir=(0, 0, -1))
+        # Remove the default skybox/grid clutter of composer.Arena except the floor-less scene.
+        ox, oy, oz = self.origin
+        cl = layout.centreline
+        lo, hi = cl.min(axis=0) - 0.15, cl.max(axis=0) + 0.15
+        cx, cy = (lo + hi) / 2 + self.origin[:2]
+        hx, hy = (hi - lo) / 2
+        root.worldbody.add(
+            "geom", name="table", type="box", pos=(cx, cy, oz - 0.01), size=(hx, hy, 0.01),
+            rgba=(0.55, 0.45, 0.35, 1), contype=1, conaffinity=1,
+        )
+        maze = root.worldbody.add("body", name="maze", pos=tuple(self.origin))
+        self._walls = []
+        for i, w in enumerate(layout.walls):
+            self._walls.append(
+                maze.add(
+                    "geom", name=f"wall_{i}", type="box",
+                    pos=(w.center[0], w.center[1], wall_height / 2),
+                    size=(w.half_length, w.half_thickness, wall_height / 2),
+                    euler=(0, 0, w.yaw), rgba=(0.3, 0.35, 0.45, 1), contype=1, conaffinity=1,
+                )
+            )
+        self._maze_body = maze
+
+    @property
+    def walls(self):
+        return self._walls
+
+    def to_world(self, xyz) -> np.ndarray:
+        """Maze frame -> world (base) frame (pure translation)."""
+        p = np.zeros(3)
+        v = np.asarray(xyz, dtype=float)
+        p[: v.shape[0]] = v
+        return p + self.origin

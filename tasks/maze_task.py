@@ -1,0 +1,278 @@
+"""The blind maze task (S5-S7, S13-S15) as a dm_control composer Task.
+
+Entities: `MazeArena` (root), `Panda` with the `Peg` attached at its flange, three `Ball`s.
+One environment step = one RL action (S13): `before_step` de-normalises the action (S14), projects
+the stiffness (S12, skipped for the constant-stiffness option S25) and sets x_d = x + [dPx, dPy, 0]
+with the height and vertical orientation fixed; the impedance law (srlvic.control) then runs every
+1 ms physics step for the action period. Two implementations (config `controller.implementation`):
+- 'reference': the law runs in `before_substep`, composer steps physics `n_substeps` times;
+- 'fast': composer steps physics once per action; `before_step` advances the first n-1 physics
+  steps in a tight raw-MuJoCo loop (mj_step2 -> mj_step1 -> law, the same ordering dm_control's
+  legacy step uses), the last one goes through `before_substep` as in 'reference'. Same equations,
+  same order: tests/tasks/test_fast_path.py checks the trajectories agree.
+`after_step` evaluates the end-of-action F/T sample, violation (S6), goal, entrance (S5) and reward
+(S7); the observables `wrench` (6) and `position` (3) read those cached values.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from dm_control import composer
+from dm_control.composer.observation import observable
+
+from srlvic.control import ImpedanceController, denormalise_action, stiffness_projection
+from tasks import ik
+from tasks.balls import Ball
+from tasks.layouts import load_layout
+from tasks.maze import MazeArena
+from tasks.panda import HOME_QPOS, Panda
+from tasks.peg import ContactWrench, Peg
+
+VIOLATION_SIGNALS = ("end", "window_mean", "step_max")
+REWARDS = ("paper", "progress")
+IMPLEMENTATIONS = ("reference", "fast")
+
+
+class MazeTask(composer.Task):
+    """Peg pushing through a blind maze with heavy balls (S1-S7)."""
+
+    def __init__(self, task_cfg, controller_cfg):
+        self.cfg, self.ctrl_cfg = task_cfg, controller_cfg
+        if task_cfg.violation_signal not in VIOLATION_SIGNALS:
+            raise ValueError(f"task.violation_signal must be one of {VIOLATION_SIGNALS}")
+        if task_cfg.reward not in REWARDS:
+            raise ValueError(f"task.reward must be one of {REWARDS}")
+        if controller_cfg.implementation not in IMPLEMENTATIONS:
+            raise ValueError(f"controller.implementation must be one of {IMPLEMENTATIONS}")
+        self.layout = load_layout(task_cfg.layout, task_cfg.channel_width,
+                                  task_cfg.wall_thickness, task_cfg.corner_chamfer)
+        self._arena = MazeArena(self.layout, task_cfg.maze_origin, task_cfg.table_height,
+                                task_cfg.wall_height, task_cfg.physics_timestep)
+        root = self._arena.mjcf_model
+        # MuJoCo defaults (calibration_notes 3), not composer.Arena's elliptic cone + noslip.
+        root.option.cone = "pyramidal"
+        root.option.noslip_iterations = 0
+        self.panda = Panda(controller_cfg.armature, controller_cfg.torque_limits)
+        self.peg = Peg(task_cfg.peg_radius, task_cfg.peg_length, task_cfg.peg_mass)
+        self.panda.attach(self.peg)
+        self._arena.attach(self.panda)
+        self.balls, self._ball_frames = [], []
+        for i in range(task_cfg.ball_count):
+            ball = Ball(task_cfg.ball_radius, task_cfg.ball_mass, task_cfg.ball_friction,
+                        task_cfg.ball_condim, task_cfg.ball_priority, name=f"ball{i}")
+            self._ball_frames.append(self._arena.add_free_entity(ball))
+            self.balls.append(ball)
+        self.n_substeps = int(round(task_cfg.action_period / task_cfg.physics_timestep))
+        if abs(self.n_substeps * task_cfg.physics_timestep - task_cfg.action_period) > 1e-9:
+            raise ValueError("task.action_period must be a multiple of task.physics_timestep")
+        self.fast = controller_cfg.implementation == "fast"
+        self.set_timesteps(task_cfg.action_period, task_cfg.physics_timestep)
+        self.start_xy_override = None
+        # Optional callable(task) after every physics step (calibration, tests); None in training.
+        self.monitor = None
+        # Cached per-action results (read by observables, reward, termination, MazeEnv info).
+        self.wrench = np.zeros(6)
+        self.position = np.zeros(3)
+        self.info: dict = {}
+        self._reward = 0.0
+        self._terminated = False
+        self._obs = {
+            "wrench": observable.Generic(lambda physics: self.wrench.copy()),
+            "position": observable.Generic(lambda physics: self.position.copy()),
+        }
+        for obs in self._obs.values():
+            obs.enabled = True
+
+    # ---- composer plumbing ---------------------------------------------------------------------
+    @property
+    def root_entity(self):
+        return self._arena
+
+    @property
+    def task_observables(self):
+        return self._obs
+
+    def after_compile(self, physics, random_state):
+        m, d = physics.model.ptr, physics.data.ptr
+        self._m, self._d = m, d
+        bind = physics.bind
+        self._joint_ids = np.array(bind(self.panda.joints).element_id)
+        self._qpos_ids = np.array(m.jnt_qposadr[self._joint_ids])
+        self._dof_ids = np.array(m.jnt_dofadr[self._joint_ids])
+        self._act_ids = np.array(bind(self.panda.actuators).element_id)
+        if not np.array_equal(self._act_ids, np.arange(self._act_ids[0], self._act_ids[0] + 7)):
+            raise RuntimeError("panda actuators must be contiguous")
+        self._ctrl = d.ctrl[self._act_ids[0]: self._act_ids[0] + 7]
+        self._tip_id = bind(self.peg.tip_site).element_id
+        self._ft_id = bind(self.peg.ft_site).element_id
+        self._peg_geom = bind(self.peg.geom).element_id
+        self._ball_qpos, self._ball_dof = [], []
+        for frame in self._ball_frames:
+            jid = m.body_jntadr[physics.bind(frame).element_id]
+            self._ball_qpos.append(int(m.jnt_qposadr[jid]))
+            self._ball_dof.append(int(m.jnt_dofadr[jid]))
+        self.sensor = ContactWrench(m, d, self._peg_geom, self._ft_id)
+        c = self.ctrl_cfg
+        self.controller = ImpedanceController(
+            m, d, self._tip_id, self._dof_ids, c.kz, c.rot_factor, c.zeta, c.rz_damping,
+            c.nullspace_stiffness, c.torque_limits, c.torque_rate_limit,
+            self.cfg.physics_timestep,
+        )
+        self._tip_xpos = d.site_xpos[self._tip_id]
+        # Target orientation (S9): the home pose's tip orientation, peg pointing straight down.
+        d.qpos[self._qpos_ids] = HOME_QPOS
+        mujoco.mj_kinematics(m, d)
+        self.quat_d = np.zeros(4)
+        mujoco.mju_mat2Quat(self.quat_d, d.site_xmat[self._tip_id])
+        self.tip_z = self._arena.origin[2] + self.cfg.tip_height
+
+    # ---- episode -------------------------------------------------------------------------------
+    def start_xy(self, random_state) -> np.ndarray:
+        """S5: start_offset inside the entrance, uniform noise up to start_noise per axis."""
+        if self.start_xy_override is not None:
+            return np.asarray(self.start_xy_override, dtype=float)[:2]
+        lay = self.layout
+        xy = lay.entrance + self.cfg.start_offset * lay.entrance_dir
+        return xy + random_state.uniform(-self.cfg.start_noise, self.cfg.start_noise, size=2)
+
+    def initialize_episode(self, physics, random_state):
+        m, d = self._m, self._d
+        xy = self.start_xy(random_state)
+        target = self._arena.to_world([xy[0], xy[1], self.cfg.tip_height])
+        q, _ = ik.solve_site_pose(m, d, self._tip_id, self._qpos_ids, self._dof_ids, target,
+                                  self.quat_d, HOME_QPOS)
+        d.qpos[:] = m.qpos0
+        d.qpos[self._qpos_ids] = q
+        d.qvel[:] = 0.0
+        d.act[:] = 0.0
+        d.ctrl[:] = 0.0
+        lay = self.layout
+        r = self.cfg.ball_radius
+        for i, adr in enumerate(self._ball_qpos):
+            s = self.cfg.ball_start_s + i * self.cfg.ball_spacing
+            p = self._arena.to_world([*lay.point_at(s), r])
+            d.qpos[adr: adr + 3] = p
+            d.qpos[adr + 3: adr + 7] = (1, 0, 0, 0)
+        mujoco.mj_forward(m, d)
+        self.controller.reset(target, self.quat_d, q, d.qfrc_bias[self._dof_ids])
+        self.controller.set_gains(self.cfg.k_min, self.cfg.k_min)
+        self.controller.update_nullspace()
+        self._ctrl[:] = self.controller.tau
+        self.wrench[:] = self.sensor.compute()
+        self.position[:] = self._tip_xpos - self._arena.origin
+        self._prev_progress = lay.progress(self.position)
+        self._sub_fmax = 0.0
+        self._sub_fsum = 0.0
+        self._sub_n = 0
+        self._terminated = False
+        self._reward = 0.0
+        self.info = {}
+
+    # ---- one action ------------------------------------------------------------------------------
+    def before_step(self, physics, action, random_state):
+        cfg = self.cfg
+        kx, ky, dpx, dpy = denormalise_action(action, cfg.k_min, cfg.k_max, cfg.dp_max)
+        if cfg.constant_stiffness > 0:
+            kx_s = ky_s = float(cfg.constant_stiffness)  # S25: no projection
+        else:
+            kx_s, ky_s = stiffness_projection(kx, ky, dpx, dpy)
+        x = self._tip_xpos
+        x_d = np.array([x[0] + dpx, x[1] + dpy, self.tip_z])
+        self.controller.set_target(x_d, kx_s, ky_s)
+        self._action_info = {"kx_star": kx_s, "ky_star": ky_s, "dpx": dpx, "dpy": dpy}
+        self._sub_fmax = 0.0
+        self._sub_fsum = 0.0
+        self._sub_n = 0
+        if self.fast:
+            self._raw_substeps(self.n_substeps - 1)
+
+    def _raw_substeps(self, n: int) -> None:
+        """n physics steps, state after mj_step1 on entry and exit (fast path)."""
+        m, d = self._m, self._d
+        ctrl, law = self._ctrl, self.controller.compute
+        per_step = self.cfg.violation_signal != "end" or self.monitor is not None
+        for _ in range(n):
+            ctrl[:] = law()
+            mujoco.mj_step2(m, d)
+            mujoco.mj_step1(m, d)
+            if per_step:
+                self.after_substep(None, None)
+
+    def read_wrench(self) -> np.ndarray:
+        """Contact wrench for the current state (S2). After mj_step1 the contact list is new but
+        the constraint forces are not yet solved, so finish the forward pass first (actuation,
+        acceleration, constraint; no sensors). It writes only quantities mj_step2 recomputes, so
+        the trajectory is unchanged."""
+        mujoco.mj_forwardSkip(self._m, self._d, mujoco.mjtStage.mjSTAGE_VEL, 1)
+        return self.sensor.compute()
+
+    def _record_substep(self) -> None:
+        f = float(np.linalg.norm(self.read_wrench()[:3]))
+        self._sub_fmax = max(self._sub_fmax, f)
+        self._sub_fsum += f
+        self._sub_n += 1
+
+    def before_substep(self, physics, action, random_state):
+        self._ctrl[:] = self.controller.compute()
+
+    def after_substep(self, physics, random_state):
+        if self.cfg.violation_signal != "end":
+            self._record_substep()
+        if self.monitor is not None:
+            self.monitor(self)
+
+    def after_step(self, physics, random_state):
+        cfg, lay = self.cfg, self.layout
+        self.wrench[:] = self.read_wrench()
+        self.position[:] = self._tip_xpos - self._arena.origin
+        f_end = float(np.linalg.norm(self.wrench[:3]))
+        if cfg.violation_signal == "end":
+            force = f_end
+        elif cfg.violation_signal == "window_mean":
+            force = self._sub_fsum / max(self._sub_n, 1)
+        else:
+            force = self._sub_fmax
+        violation = force > cfg.force_threshold
+        xy = self.position[:2]
+        success = float(np.linalg.norm(xy - lay.goal)) < cfg.goal_tolerance
+        left = lay.left_entrance(xy)
+        progress = lay.progress(xy)
+        if cfg.reward == "paper":
+            goal3 = np.array([lay.goal[0], lay.goal[1], cfg.tip_height])
+            reward = -cfg.c_pos * float(np.linalg.norm(self.position - goal3))
+        else:
+            reward = cfg.c_progress * (progress - self._prev_progress)
+        # S7: each terminal reward that applies is added to this step's dense term.
+        reward += cfg.r_col * violation + cfg.r_ent * left + cfg.r_goal * success
+        self._prev_progress = progress
+        self._reward = float(reward)
+        self._terminated = bool(violation or left or success)
+        self.info = {
+            "success": bool(success),
+            "violation": bool(violation),
+            "left_entrance": bool(left),
+            "progress_m": progress,
+            **self._action_info,
+            "force_norm": force,
+            "force_end": f_end,
+            "sim_time_s": float(self._d.time),
+        }
+
+    def get_reward(self, physics):
+        return self._reward
+
+    def should_terminate_episode(self, physics):
+        return self._terminated
+
+    def get_discount(self, physics):
+        return 0.0 if self._terminated else 1.0
+
+    # ---- helpers for tools and tests ----------------------------------------------------------
+    @property
+    def arena(self) -> MazeArena:
+        return self._arena
+
+    def ball_positions(self) -> np.ndarray:
+        """(n, 3) ball centres in the maze frame."""
+        return np.array([self._d.qpos[a: a + 3] - self._arena.origin for a in self._ball_qpos])

@@ -1,0 +1,113 @@
+"""analysis.metrics against hand-computed answers (S28, S29, S30, S32)."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis import metrics
+from analysis.load import load_runs
+from tests.analysis.synthetic import episodes_frame, probe_frame, write_trial
+
+R2 = math.sqrt(2.0)
+
+
+@pytest.fixture
+def runs(tmp_path):
+    # Seed 1 has a 4th episode that seed 0 lacks: it must not enter the curves.
+    write_trial(tmp_path, "srl_vic-smoke", 0,
+                episodes=episodes_frame([1, 0, 1], [0, 1, 0], returns=[-1, -2, -3]),
+                done={"episodes": 3, "wall_time_s": 7200.0})
+    write_trial(tmp_path, "srl_vic-smoke", 1,
+                episodes=episodes_frame([0, 0, 1, 1], [1, 1, 0, 0], returns=[-4, -5, -6, -7],
+                                        wall_step_s=900.0))
+    return load_runs(tmp_path)
+
+
+def curve(curves, metric):
+    return curves[curves["metric"] == metric].sort_values("episode")
+
+
+def test_ratio_and_cumulative_curves(runs):
+    curves = metrics.learning_curves(runs.episodes)
+    ratio = curve(curves, "ratio")
+    # seed 0: S=1,1,2 V=0,1,1 -> 2, 1, 1.5; seed 1: S=0,0,1 V=1,2,2 -> 1/2, 1/3, 2/3.
+    assert ratio["episode"].tolist() == [1, 2, 3]
+    np.testing.assert_allclose(ratio["mean"], [1.25, 2 / 3, 13 / 12])
+    # SE with the population std over two seeds: |a - b| / 2 / sqrt(2).
+    np.testing.assert_allclose(ratio["se"], [0.75 / R2, (2 / 3) / 2 / R2, (5 / 6) / 2 / R2])
+    assert ratio["n_seeds"].tolist() == [2, 2, 2]
+    np.testing.assert_allclose(curve(curves, "cum_successes")["mean"], [0.5, 0.5, 1.5])
+    np.testing.assert_allclose(curve(curves, "cum_violations")["mean"], [0.5, 1.5, 1.5])
+    np.testing.assert_allclose(curve(curves, "reward")["mean"], [-2.5, -3.5, -4.5])
+
+
+def test_reward_window_and_quirk(runs):
+    smooth = curve(metrics.learning_curves(runs.episodes, window=2), "reward")
+    # Valid mode: episode 1 has no full window; then mean of (-1.5, -4.5) and (-2.5, -5.5).
+    assert np.isnan(smooth["mean"].iloc[0])
+    np.testing.assert_allclose(smooth["mean"].iloc[1:], [-3.0, -4.0])
+
+    quirk = curve(metrics.learning_curves(runs.episodes, reward_quirk=True), "reward")
+    # Seed 0 violates at episode 2: episodes 2 AND 3 (safe) are masked; seed 1 violates at once.
+    assert quirk["mean"].iloc[0] == -1.0 and quirk["n_seeds"].iloc[0] == 1
+    assert quirk["mean"].iloc[1:].isna().all()
+
+    both = metrics.reward_per_episode(runs.episodes, window=2, reward_quirk=True)
+    seed0 = both[both["seed"] == 0]["reward"].tolist()
+    assert np.isnan(seed0[0]) and seed0[1] == -1.0 and np.isnan(seed0[2])
+
+
+def test_final_test_table(tmp_path):
+    write_trial(tmp_path, "srl_vic-smoke", 0, evaluation=episodes_frame(
+        [1, 1, 0], [0, 0, 1], returns=[-1, -2, -3], recovery_steps=[1, 2, 3]))
+    write_trial(tmp_path, "srl_vic-smoke", 1, evaluation=episodes_frame(
+        [1, 1, 1], [0, 0, 0], returns=[0, 0, 0]))
+    table = metrics.final_test_table(load_runs(tmp_path).evaluation)
+    row = table.iloc[0]
+    assert row["label"] == "srl_vic-smoke"
+    assert (row["n_seeds"], row["episodes"], row["successes"], row["violations"]) == (2, 6, 5, 1)
+    assert row["successes_per_seed"] == 2.5 and row["violations_per_seed"] == 0.5
+    assert row["mean_return"] == pytest.approx(-1.0)
+    assert row["recovery_use"] == pytest.approx(6 / 60)
+
+
+def test_training_time_table(runs):
+    row = metrics.training_time_table(runs.configs).iloc[0]
+    # Seed 0 from DONE (7200 s = 2 h), seed 1 from its last episode row (4 x 900 s = 1 h).
+    assert (row["n_seeds"], row["n_done"]) == (2, 1)
+    assert row["hours_mean"] == pytest.approx(1.5)
+    assert row["hours_std"] == pytest.approx(math.sqrt(0.5))
+
+
+def test_spearman():
+    x = pd.Series([1.0, 2.0, 3.0, 4.0])
+    assert metrics.spearman(x, np.exp(x)) == pytest.approx(1.0)
+    assert metrics.spearman(x, -x ** 3) == pytest.approx(-1.0)
+    # Ties share the average rank: ranks (1, 2.5, 2.5, 4) vs (1, 2, 3, 4) -> sqrt(0.9).
+    assert metrics.spearman(pd.Series([1, 2, 2, 3]), x) == pytest.approx(math.sqrt(0.9))
+    assert math.isnan(metrics.spearman(x, pd.Series([1.0, 1.0, 1.0, 1.0])))
+
+
+def test_probe_correlations(tmp_path):
+    probe = probe_frame()
+    probe.loc[3, "risk"] = np.nan  # an experiment without a critic writes NaN risks
+    write_trial(tmp_path, "srl_vic-smoke", 0, probe=probe)
+    row = metrics.probe_correlations(load_runs(tmp_path).probe).iloc[0]
+    assert row["n"] == 19
+    for col in ["rho_k_norm", "rho_dp_norm", "rho_force_norm"]:
+        assert row[col] == pytest.approx(1.0)
+
+
+def test_last_eval_table(tmp_path):
+    for seed, last in [(0, 20), (1, 10)]:
+        evals = episodes_frame([0, 1, 1], [1, 0, 0]).assign(train_episode=[10, 10, 20])
+        if last == 10:
+            evals = evals.iloc[:2]
+        trial = write_trial(tmp_path, "srl_vic-smoke", seed)
+        evals.to_csv(trial / "evals.csv", index=False)
+    row = metrics.last_eval_table(load_runs(tmp_path).evals).iloc[0]
+    # Seed 0's latest is episode 20 (1 success); seed 1's is episode 10 (1 success, 1 violation).
+    assert (row["train_episode"], row["episodes"], row["successes"], row["violations"]) == (
+        10, 3, 2, 1)

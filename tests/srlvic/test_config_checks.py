@@ -1,0 +1,122 @@
+"""Validation before anything runs (S38): a bad value gets one line naming the field, exit status 2,
+no traceback and no run directory. Needs no environment: every case fails before the trainer."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from experiments import base, srl_vic
+from srlvic import config_checks
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+SMOKE = os.path.join(ROOT, "experiments", "srl_vic.py") + ":smoke"
+
+
+def _launch(tmp_path, *args: str, config: str = SMOKE) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "srlvic.launch", f"--workdir={tmp_path / 'runs'}"]
+    if config:
+        cmd.append(f"--config={config}")
+    return subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=60, cwd=tmp_path)
+
+
+# (override or flag, text the one line must contain): at least 10 kinds of bad value.
+BAD = [
+    ("--config.task.k_min=2000", "task.k_max"),  # stiffness bounds k_min < k_max
+    ("--config.task.k_min=-5", "task.k_min"),  # stiffness must be > 0
+    ("--config.agent.eps_risk=1.5", "agent.eps_risk"),
+    ("--config.agent.gamma_risk=0", "agent.gamma_risk"),
+    ("--config.agent.gamma=1.0", "agent.gamma"),
+    ("--config.task.layout=no_such_maze", "task.layout"),
+    ("--config.task.reward=shaped", "task.reward"),
+    ("--config.task.violation_signal=peak", "task.violation_signal"),
+    ("--config.task.constant_stiffness=100", "task.constant_stiffness"),
+    ("--config.protocol.episodes=0", "protocol.episodes"),
+    ("--config.task.horizon=-1", "task.horizon"),
+    ("--config.agent.hidden=0", "agent.hidden"),
+    ("--config.agent.batch_size=0", "agent.batch_size"),
+    ("--config.agent.updates_per_step=0", "agent.updates_per_step"),
+    ("--config.task.action_period=0.0015", "task.action_period"),
+    ("--config.agent.pos_fraction=1", "agent.pos_fraction"),
+    ("--config.agent.algorithm=ppo", "agent.algorithm"),
+    ("--config.controller.implementation=slow", "controller.implementation"),
+    ("--config.task.maze_origin=(1,2)", "task.maze_origin"),
+    ("--config.name=../escape", "name"),
+    # ml-collections' and absl's own errors
+    ("--config.agent.no_such_key=1", "agent.no_such_key"),  # unknown key
+    ("--config.agnt.eps_risk=0.5", "agnt.eps_risk"),  # unknown section
+    ("--config.agent.hidden=1.5", "config.agent.hidden"),  # malformed (int expected)
+    ("--config.agent.eps_risk=abc", "config.agent.eps_risk"),  # malformed (float expected)
+    ("--no_such_flag=1", "no_such_flag"),  # absl: unknown flag
+    ("--workers=x", "workers"),  # absl: malformed flag value
+    ("--launcher=cloud", "launcher"),  # absl: enum
+    ("--seeds=2-0", "--seeds"),
+    ("--seeds=a", "--seeds"),
+    ("--launcher=slurm", "slurm_partition"),
+]
+
+
+@pytest.mark.parametrize("arg,field", BAD, ids=[b[0] for b in BAD])
+def test_bad_value_one_line_exit_2_no_dir(tmp_path, arg, field):
+    result = _launch(tmp_path, arg)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert field in lines[0], lines[0]
+    assert "Traceback" not in result.stderr
+    assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize(
+    "config,field",
+    [
+        (os.path.join(ROOT, "experiments", "srl_vic.py") + ":fast", "unknown variant"),
+        (os.path.join(ROOT, "experiments", "missing.py"), "--config"),
+        ("", "--config"),
+    ],
+)
+def test_bad_config_file_or_variant(tmp_path, config, field):
+    result = _launch(tmp_path, config=config)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and field in lines[0], result.stderr
+    assert not (tmp_path / "runs").exists()
+
+
+def test_defaults_and_every_variant_are_valid():
+    config_checks.validate(base.get_config())
+    for variant in ("paper", "quick", "smoke"):
+        config_checks.validate(srl_vic.get_config(variant))
+
+
+def test_every_declared_rule_names_a_real_field():
+    """A rule for a key base.py no longer has would silently check nothing."""
+    flat = config_checks._flatten(base.get_config().to_dict())
+    assert not [path for path in config_checks.RULES if path not in flat]
+
+
+def test_layouts_are_listed_from_disk():
+    names = config_checks.available_layouts()
+    assert base.get_config().task.layout in names
+
+
+@pytest.mark.parametrize(
+    "path,value",
+    [("agent.eps_risk", 0.0), ("task.k_max", 200.0), ("agent.tau", 1.5), ("offline.transitions", 3),
+     ("task.c_pos", float("nan")), ("agent.learn_alpha", 1), ("protocol.eval_every", 10**6)],
+)
+def test_validate_raises_config_error(path, value):
+    config = srl_vic.get_config("smoke").to_dict()  # a plain dict: ml-collections would type-check
+    section, key = path.split(".")
+    config[section][key] = value
+    with pytest.raises(config_checks.ConfigError, match=path.split(".")[-1]):
+        config_checks.validate(config)
+
+
+def test_constant_stiffness_in_range_is_valid():
+    config = srl_vic.get_config("smoke")
+    config.task.constant_stiffness = 300.0
+    config_checks.validate(config)

@@ -1,0 +1,119 @@
+"""Scripted offline data (S21), its cache, and pre-training (S22), on the real MazeEnv."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from experiments import base
+from srlvic import offline
+
+
+def _config(transitions: int = 12):
+    config = base.get_config()
+    config.task.horizon = 20
+    config.offline.transitions = transitions
+    return config
+
+
+def test_split_counts():
+    assert offline.split_counts(40_000, 6) == [6667, 6667, 6667, 6667, 6666, 6666]
+    assert sum(offline.split_counts(13, 6)) == 13
+
+
+def test_random_move_in_box_with_uniform_directions():
+    rng = np.random.default_rng(0)
+    moves = np.stack([offline.random_move(rng) for _ in range(4000)])
+    assert np.all(np.abs(moves) <= 1.0)
+    assert np.linalg.norm(moves[:, 2:], axis=1).max() <= 1.0 + 1e-12
+    angles = np.degrees(np.arctan2(moves[:, 3], moves[:, 2])) % 360.0
+    hist, _ = np.histogram(angles, bins=4, range=(0, 360))
+    assert hist.min() > 850  # ~1000 per quadrant
+
+
+def test_collection_hash_keys():
+    c = _config()
+    h = offline.collection_hash(c)
+    assert h == offline.collection_hash(_config())
+    other = _config()
+    other.offline.pretrain_updates = 7  # pre-training does not change the data
+    other.offline.dataset_dir = "/elsewhere"
+    other.agent.hidden = 8
+    other.seed = 5  # trial seed: one dataset serves every seed
+    assert offline.collection_hash(other) == h
+    for mutate in (
+        lambda x: setattr(x.offline, "transitions", 13),
+        lambda x: setattr(x.offline, "seed", 1),
+        lambda x: setattr(x.task, "constant_stiffness", 300.0),
+        lambda x: setattr(x.controller, "zeta", 0.5),
+    ):
+        changed = _config()
+        mutate(changed)
+        assert offline.collection_hash(changed) != h
+
+
+def _make_env(config):
+    from tasks.env import MazeEnv
+
+    return lambda seed: MazeEnv(config.task, config.controller, seed=seed)
+
+
+@pytest.mark.slow
+def test_collect_cache_and_pretrain(tmp_path):
+    config = _config(transitions=12)
+    data, meta = offline.load_or_collect(config, tmp_path, _make_env(config))
+    n = config.offline.transitions
+    assert data["obs"].shape == (n, 9) and data["next_obs"].shape == (n, 9)
+    assert data["action"].shape == (n, 4) and np.all(np.abs(data["action"]) <= 1.0)
+    assert meta["transitions"] == n and meta["violations"] == int(data["cost"].sum())
+    assert meta["per_point"] == offline.split_counts(n, 6)
+    assert set(np.unique(data["cost"])) <= {0.0, 1.0}
+    assert np.all(data["mask"][data["cost"] == 1.0] == 0.0)  # a violation is terminal (S16)
+    # Each start lies near its offline point (reset to the point + noise, then one move <= 3 cm).
+    points = np.asarray(_make_env(config)(0).layout.offline_points(6))
+    dist = np.linalg.norm(data["obs"][:, 6:8] - points[data["point"]], axis=1)
+    assert dist.max() < 0.02, dist
+    # Cached: no temp files, both files present, the same data reused without any environment.
+    names = sorted(os.listdir(tmp_path))
+    assert len(names) == 2 and all(p.startswith("offline_") for p in names), names
+    sidecar = json.loads((tmp_path / f"offline_{meta['hash']}.json").read_text())
+    assert sidecar["collection_config"]["offline"]["transitions"] == n
+
+    def no_env(seed):
+        raise AssertionError("cache miss")
+
+    again, _ = offline.load_or_collect(config, tmp_path, no_env)
+    for k in offline.DATASET_FIELDS:
+        np.testing.assert_array_equal(again[k], data[k])
+    # Same collection config, fresh directory: the identical dataset (own seed).
+    (tmp_path / "b").mkdir()
+    fresh, _ = offline.load_or_collect(config, tmp_path / "b", _make_env(config))
+    np.testing.assert_array_equal(fresh["obs"], data["obs"])
+
+    # S22: pre-training on the real learners and ConstraintBuffer (uniform batches: the tiny
+    # dataset need not hold violations).
+    from srlvic import agents as agents_mod
+    from srlvic.obs import ObsScaler
+    from srlvic.replay import ConstraintBuffer
+
+    config.agent.hidden = config.agent.risk_hidden = 16
+    if "recovery_hidden" in config.agent:
+        config.agent.recovery_hidden = 16
+    ag = agents_mod.build(config.agent, seed=0)
+    scaler = ObsScaler(config.agent.force_scale, config.agent.torque_scale,
+                       config.agent.position_scale)
+    buf = ConstraintBuffer(capacity=100, obs_dim=9, act_dim=4, pos_fraction=0.0)
+    buf.extend({"obs": scaler(data["obs"]), "act": data["action"], "cost": data["cost"],
+                "next_obs": scaler(data["next_obs"]), "mask": data["mask"]})
+    before = [p.detach().clone() for p in ag.safety_critic.q_risk.parameters()]
+    rows = offline.pretrain(ag, buf, updates=25, batch_size=8, log_every=10,
+                            rng=np.random.default_rng(0))
+    assert [r["update"] for r in rows] == [10, 20, 25]
+    assert all(np.isfinite(r["q_risk_loss"]) and np.isfinite(r["recovery_loss"]) for r in rows)
+    after = list(ag.safety_critic.q_risk.parameters())
+    changed = [not np.allclose(b.numpy(), a.detach().numpy())
+               for b, a in zip(before, after, strict=True)]
+    assert any(changed)

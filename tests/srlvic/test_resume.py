@@ -1,0 +1,75 @@
+"""Determinism and exact resume of a trial (checkpoint contents, record truncation)."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+
+from srlvic import trainer
+from tests.srlvic.test_trainer import smoke_config
+
+FILES = ("episodes.csv", "evals.csv", "evaluation.csv", "steps.csv", "pretrain.csv")
+
+
+class Killed(Exception):
+    pass
+
+
+def _records(trial):
+    out = {}
+    for name in FILES:
+        df = pd.read_csv(trial / name)
+        out[name] = df.drop(columns=["wall_time_s"], errors="ignore")
+    return out
+
+
+def _assert_same(a, b):
+    for name in FILES:
+        pd.testing.assert_frame_equal(a[name], b[name], check_exact=True, obj=name)
+
+
+@pytest.mark.slow
+def test_same_seed_same_records_and_resume_equals_uninterrupted(tmp_path):
+    datasets = tmp_path / "datasets"
+
+    def config():
+        c = smoke_config(datasets, episodes=4)
+        c.protocol.checkpoint_every = 2
+        c.protocol.steps_every = 1
+        c.protocol.eval_every = 1
+        c.task.horizon = 15
+        c.agent.warmup_steps = 5
+        c.agent.batch_size = 8
+        return c
+
+    full = tmp_path / "full" / "seed_3"
+    summary_full = trainer.run_trial(config(), full)
+    again = tmp_path / "again" / "seed_3"
+    summary_again = trainer.run_trial(config(), again)
+    _assert_same(_records(full), _records(again))
+    assert summary_again["global_steps"] == summary_full["global_steps"]
+    assert summary_full["updates"] > 0 and summary_full["risk_updates"] > 0
+
+    # Killed after the 3rd episode: the last checkpoint is after episode 2, so episode index 2
+    # (already in episodes.csv) must be truncated and replayed.
+    def kill_after_3(counters):
+        if counters["episodes"] == 3:
+            raise Killed
+
+    resumed = tmp_path / "resumed" / "seed_3"
+    with pytest.raises(Killed):
+        trainer.run_trial(config(), resumed, progress=kill_after_3)
+    assert len(pd.read_csv(resumed / "episodes.csv")) == 3
+    assert not (resumed / "DONE").exists()
+    ckpt = trainer.load_checkpoint(resumed / trainer.CHECKPOINT)
+    assert ckpt["counters"]["episode"] == 2
+    assert set(ckpt) >= {"agents", "task_buffer", "constraint_buffer", "rng", "batch_rng",
+                         "torch_rng", "counters"}
+    # stop_after_episodes: a clean stop (checkpoint, no final test), then the resume to the end.
+    stop = trainer.run_trial(config(), resumed, stop_after_episodes=3)
+    assert stop["stopped"] and stop["episodes"] == 3
+    summary_resumed = trainer.run_trial(config(), resumed)
+    _assert_same(_records(full), _records(resumed))
+    for k in ("episodes", "global_steps", "updates", "risk_updates", "successes", "violations",
+              "recovery_steps", "final_test"):
+        assert summary_resumed[k] == summary_full[k], k
