@@ -24,8 +24,8 @@ from reference_update import ReferenceQRisk, ReferenceSAC  # noqa: E402
 
 from srlvic.agents import update_risk  # noqa: E402
 from srlvic.agents.recovery import RecoveryPolicy  # noqa: E402
-from srlvic.agents.safety_critic import SafetyCritic  # noqa: E402
 from srlvic.agents.sac import SAC  # noqa: E402
+from srlvic.agents.safety_critic import SafetyCritic  # noqa: E402
 
 MATMUL_OPS = {"aten::mm", "aten::addmm", "aten::bmm", "aten::baddbmm"}
 OBS, WRENCH, ACT = 9, 6, 4
@@ -104,10 +104,15 @@ def main() -> None:
         **{f"updates_per_s_{k}": 1.0 / v for k, v in med.items()},
         **{
             f"matmul_share_{name}_{who}": matmul_share(fn, batch, 5)
-            for name, pair in fns.items() for who, fn in zip(("ours", "ref"), pair, strict=True)
+            for name, pair in fns.items()
+            for who, fn in zip(("ours", "ref"), pair, strict=True)
         },
-        "batch": args.batch, "hidden": args.hidden, "threads": args.threads,
-        "repeats": args.repeats, "calls": args.calls, "torch": torch.__version__,
+        "batch": args.batch,
+        "hidden": args.hidden,
+        "threads": args.threads,
+        "repeats": args.repeats,
+        "calls": args.calls,
+        "torch": torch.__version__,
     }
     if args.json:
         print(json.dumps(result))

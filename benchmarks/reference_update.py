@@ -1,11 +1,11 @@
 """Reference updates written like the Recovery RL code (S39), for `learner_update.py`.
 
-Mirrors recovery_rl/model.py + sac.py + qrisk.py (pranz24 SAC): one QNetwork module with two separate
-heads (linear1-3, linear4-6), a GaussianPolicy with separate mean/log_std layers, the actor loss
-backpropagated through the (unfrozen) critic, a per-parameter Polyak loop, `.item()` on every logged
-loss, plain (non-fused) Adam. Only the torch>=1.5 ordering bug is fixed (the actor loss runs after the
-critic step), so the math is the same as srlvic's: `load_from_srlvic` copies our weights in and the
-tests check both give the same losses and parameters.
+Mirrors recovery_rl/model.py + sac.py + qrisk.py (pranz24 SAC): one QNetwork module with two
+separate heads (linear1-3, linear4-6), a GaussianPolicy with separate mean/log_std layers, the actor
+loss backpropagated through the (unfrozen) critic, a per-parameter Polyak loop, `.item()` on every
+logged loss, plain (non-fused) Adam. Only the torch>=1.5 ordering bug is fixed (the actor loss runs
+after the critic step), so the math is the same as srlvic's: `load_from_srlvic` copies our weights
+in and the tests check both give the same losses and parameters.
 """
 
 from __future__ import annotations
@@ -140,8 +140,13 @@ class ReferenceSAC:
             alpha_loss = torch.tensor(0.0)
             alpha_tlogs = torch.tensor(self.alpha)
         soft_update(self.critic_target, self.critic, self.tau)
-        return (qf1_loss.item(), qf2_loss.item(), policy_loss.item(), alpha_loss.item(),
-                alpha_tlogs.item())
+        return (
+            qf1_loss.item(),
+            qf2_loss.item(),
+            policy_loss.item(),
+            alpha_loss.item(),
+            alpha_tlogs.item(),
+        )
 
 
 class ReferenceQRisk:
@@ -168,7 +173,8 @@ class ReferenceQRisk:
         with torch.no_grad():
             next_state_action, _, _ = policy.sample(next_state_full, policy_generator)
             qf1_next_target, qf2_next_target = self.safety_critic_target(
-                next_state_batch, next_state_action)
+                next_state_batch, next_state_action
+            )
             min_qf_next_target = torch.max(qf1_next_target, qf2_next_target)  # a max, as in RRL
             next_q_value = constraint_batch + mask_batch * self.gamma_safe * min_qf_next_target
         qf1, qf2 = self.safety_critic(state_batch, action_batch)
@@ -189,13 +195,11 @@ class ReferenceQRisk:
 
 
 def _copy_twin(ref: QNetwork, twin) -> None:
-    """Our stacked TwinQ (weights (2, in, out)) -> the reference's separate heads."""
+    """Our TwinQ (two Sequential MLPs) -> the reference's separate heads of one module."""
     heads = [(ref.linear1, ref.linear2, ref.linear3), (ref.linear4, ref.linear5, ref.linear6)]
-    with torch.no_grad():
-        for k, layers in enumerate(heads):
-            for layer, w, b in zip(layers, twin.weights, twin.biases, strict=True):
-                layer.weight.copy_(w[k].T)
-                layer.bias.copy_(b[k, 0])
+    for k, layers in enumerate(heads):
+        for dst, src in zip(layers, twin._layers(k), strict=True):
+            dst.load_state_dict(src.state_dict())
 
 
 def load_sac_from_srlvic(ref: ReferenceSAC, sac) -> None:
@@ -204,9 +208,12 @@ def load_sac_from_srlvic(ref: ReferenceSAC, sac) -> None:
     _copy_twin(ref.critic_target, sac.critic_target)
     with torch.no_grad():
         trunk = sac.actor.trunk
-        for dst, src in ((ref.policy.linear1, trunk[0]), (ref.policy.linear2, trunk[2]),
-                         (ref.policy.mean_linear, sac.actor.mean),
-                         (ref.policy.log_std_linear, sac.actor.log_std)):
+        for dst, src in (
+            (ref.policy.linear1, trunk[0]),
+            (ref.policy.linear2, trunk[2]),
+            (ref.policy.mean_linear, sac.actor.mean),
+            (ref.policy.log_std_linear, sac.actor.log_std),
+        ):
             dst.load_state_dict(src.state_dict())
         ref.log_alpha.copy_(sac.log_alpha)
     ref.alpha = float(sac.alpha) if not ref.learn_alpha else sac.alpha.clone()
@@ -218,8 +225,11 @@ def load_qrisk_from_srlvic(ref: ReferenceQRisk, critic, recovery) -> None:
     _copy_twin(ref.safety_critic_target, critic.q_risk_target)
     with torch.no_grad():
         net = recovery.policy.net
-        for dst, src in ((ref.policy.linear1, net[0]), (ref.policy.linear2, net[2]),
-                         (ref.policy.mean, net[4])):
+        for dst, src in (
+            (ref.policy.linear1, net[0]),
+            (ref.policy.linear2, net[2]),
+            (ref.policy.mean, net[4]),
+        ):
             dst.load_state_dict(src.state_dict())
         ref.policy.log_std.copy_(recovery.policy.log_std)
     ref.generator.set_state(recovery.generator.get_state())

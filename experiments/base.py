@@ -31,9 +31,10 @@ def task_config() -> ml_collections.ConfigDict:
     t.peg_radius = 0.015
     t.peg_length = 0.055
     t.peg_mass = 0.3
-    # S4: three heavy movable balls (calibration_notes 3).
+    # S4: three heavy movable balls (calibration_notes 3; mass tuned by tasks.calibrate: at 0.5 kg
+    # K = 300 crept past the curve at action 92, at 0.75 kg it stays stuck and K = 1000 passes).
     t.ball_count = 3
-    t.ball_mass = 0.5
+    t.ball_mass = 0.75
     t.ball_radius = 0.02
     t.ball_friction = (0.3, 0.005, 0.005)
     t.ball_condim = 6

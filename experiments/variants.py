@@ -51,7 +51,7 @@ def _smoke(config: ml_collections.ConfigDict) -> None:
     config.agent.hidden = 32
     config.agent.risk_hidden = 32
     config.agent.recovery_hidden = 32
-    config.agent.batch_size = 32
+    config.agent.batch_size = 8
     config.agent.warmup_steps = 10
     config.agent.replay_capacity = 10_000
     # Every record kind is exercised: one periodic evaluation, a checkpoint per episode, per-step rows

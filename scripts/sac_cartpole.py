@@ -42,16 +42,37 @@ def evaluate(env, agent: SAC | None, episodes: int, rng: np.random.Generator) ->
 
 
 def train(
-    steps: int, seed: int, hidden: int = 256, batch_size: int = 256, warmup: int = 1000,
-    gamma: float = 0.99, learn_alpha: bool = True, eval_episodes: int = 5, log_every: int = 0,
+    steps: int,
+    seed: int,
+    hidden: int = 256,
+    batch_size: int = 256,
+    warmup: int = 1000,
+    gamma: float = 0.99,
+    learn_alpha: bool = True,
+    eval_episodes: int = 5,
+    log_every: int = 0,
+    lr: float = 3e-4,
+    time_limit: float | None = None,
 ) -> dict:
-    """Train SAC for `steps` env steps (one update per step after warm-up); returns final numbers."""
-    env = suite.load("cartpole", "balance", task_kwargs={"random": seed})
-    eval_env = suite.load("cartpole", "balance", task_kwargs={"random": seed + 1000})
+    """Train SAC for `steps` env steps (one update per step after warm-up); returns final
+    numbers."""
+    # time_limit None = the suite's standard 10 s = 1000 steps; the fast test uses shorter episodes.
+    limit = {} if time_limit is None else {"time_limit": time_limit}
+    env = suite.load("cartpole", "balance", task_kwargs={"random": seed, **limit})
+    eval_env = suite.load("cartpole", "balance", task_kwargs={"random": seed + 1000, **limit})
     obs_dim = sum(int(np.prod(s.shape)) for s in env.observation_spec().values())
     act_dim = int(env.action_spec().shape[0])  # cartpole's action box is already [-1, 1]
-    agent = SAC(obs_dim, act_dim, hidden, lr=3e-4, gamma=gamma, tau=0.005, alpha=0.2,
-                learn_alpha=learn_alpha, seed=seed)
+    agent = SAC(
+        obs_dim,
+        act_dim,
+        hidden,
+        lr=lr,
+        gamma=gamma,
+        tau=0.005,
+        alpha=0.2,
+        learn_alpha=learn_alpha,
+        seed=seed,
+    )
     buffer = ReplayBuffer(steps, obs_dim, act_dim)
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
@@ -68,8 +89,11 @@ def train(
         if ts.last():
             train_returns.append(ep_return)
             if log_every:
-                print(f"step {step + 1} episode {len(train_returns)} return {ep_return:.1f} "
-                      f"({time.perf_counter() - t0:.0f} s)", flush=True)
+                print(
+                    f"step {step + 1} episode {len(train_returns)} return {ep_return:.1f} "
+                    f"({time.perf_counter() - t0:.0f} s)",
+                    flush=True,
+                )
             ts, ep_return = env.reset(), 0.0
     return {
         "steps": steps,
@@ -95,15 +119,24 @@ def main() -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object with the result")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
-    result = train(args.steps, args.seed, args.hidden, args.batch_size, args.warmup,
-                   learn_alpha=not args.fixed_alpha, eval_episodes=args.eval_episodes,
-                   log_every=0 if args.json else 1)
+    result = train(
+        args.steps,
+        args.seed,
+        args.hidden,
+        args.batch_size,
+        args.warmup,
+        learn_alpha=not args.fixed_alpha,
+        eval_episodes=args.eval_episodes,
+        log_every=0 if args.json else 1,
+    )
     result["target_met"] = result["eval_return"] >= 900.0
     if args.json:
         print(json.dumps(result))
     else:
-        print(f"eval return {result['eval_return']:.1f} (random {result['random_return']:.1f}) "
-              f"after {args.steps} steps, {result['wall_s']:.0f} s")
+        print(
+            f"eval return {result['eval_return']:.1f} (random {result['random_return']:.1f}) "
+            f"after {args.steps} steps, {result['wall_s']:.0f} s"
+        )
 
 
 if __name__ == "__main__":

@@ -22,31 +22,28 @@ FINAL_TEST_SEED_BASE = (1,)
 
 
 def load_trial(run: str):
-    """(config, TrainState with the final checkpoint loaded) of a finished trial directory."""
+    """(config, agents of the final checkpoint) of a finished trial directory."""
     from srlvic import trainer
 
     config = load_trial_config(run)
     if not os.path.exists(os.path.join(run, DONE_FILE)):
         raise LaunchError(f"--run={run}: the trial has not finished (no {DONE_FILE}); relaunch it first")
-    checkpoint = os.path.join(run, trainer.CHECKPOINT)
-    if not os.path.isfile(checkpoint):
+    if not os.path.isfile(os.path.join(run, trainer.CHECKPOINT)):
         raise LaunchError(f"--run={run}: no final checkpoint {trainer.CHECKPOINT}")
-    state = trainer.TrainState(config)
-    state.load_state_dict(trainer.load_checkpoint(checkpoint))
-    return config, state
+    return config, trainer.load_trained_agents(config, run)
 
 
 def evaluate_run(run: str, episodes: int, layout: str | None = None) -> tuple[str, list[dict[str, Any]]]:
     """Runs the test and writes evaluation.csv / evaluation_<layout>.csv; returns (path, rows)."""
     from srlvic import trainer
 
-    config, state = load_trial(run)
+    config, agents = load_trial(run)
     name = "evaluation.csv"
     if layout and layout != config.task.layout:
         config.task.layout = layout
         name = f"evaluation_{layout}.csv"
-    env = trainer._make_env(config, trainer.derived_seed(int(config.seed), trainer._EVAL_ENV))
-    rows = trainer.evaluate_policy(config, state.agents, env, episodes,
+    env = trainer.make_env(config, trainer.derived_seed(int(config.seed), trainer._EVAL_ENV))
+    rows = trainer.evaluate_policy(config, agents, env, episodes,
                                    seed_base=FINAL_TEST_SEED_BASE)
     path = os.path.join(run, name)
     records.write_csv_atomic(path, rows, records.EVALUATION_COLUMNS)

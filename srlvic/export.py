@@ -91,11 +91,12 @@ def contract(config) -> dict[str, Any]:
 def export_run(run: str, out: str) -> dict[str, Any]:
     from srlvic.evaluate import load_trial
 
-    config, state = load_trial(run)
+    config, agents = load_trial(run)
     a, t = config.agent, config.task
     scale = torch.tensor([a.force_scale] * 3 + [a.torque_scale] * 3 + [a.position_scale] * 3)
-    actor = state.agents.task_policy.actor
-    module = DeterministicPolicy(actor, scale, t.k_min, t.k_max, t.dp_max, t.constant_stiffness).eval()
+    actor = agents.task_policy.actor
+    module = DeterministicPolicy(actor, scale, t.k_min, t.k_max, t.dp_max, t.constant_stiffness)
+    module = module.eval().requires_grad_(False)  # an inference artefact
     scripted = torch.jit.script(module)
     meta = contract(config)
     text = json.dumps(meta, indent=2, sort_keys=True)

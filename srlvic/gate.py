@@ -1,9 +1,9 @@
 """The action gate (S18): execute the task action unless Q_risk says it is too risky.
 
-`RiskGate.select`: risk = max_k Q_risk_k(w, a_task) on the online critic; recovery iff risk > eps_risk
-(strict, as Recovery RL), then a_exec = pi_rec(w) (its mean when deterministic: our documented
-difference, Recovery RL samples it even in evaluation). The recovery action is not re-checked.
-Every executed action is clipped to [-1, 1] (S14).
+`RiskGate.select`: risk = max_k Q_risk_k(w, a_task) on the online critic; recovery iff risk >
+eps_risk (strict, as Recovery RL), then a_exec = pi_rec(w) (its mean when deterministic: our
+documented difference, Recovery RL samples it even in evaluation). The recovery action is not
+re-checked. Every executed action is clipped to [-1, 1] (S14).
 
 `PassThroughGate` (Std_RL-VIC, S24) always executes the task action. Given a safety critic it still
 reports that critic's risk for logging; without one the risk is NaN.
@@ -27,7 +27,9 @@ def _risk(safety_critic, wrench: np.ndarray, a_task: np.ndarray) -> float:
 class RiskGate:
     def __init__(self, safety_critic, recovery_policy, eps_risk: float):
         self.safety_critic, self.recovery_policy, self.eps_risk = (
-            safety_critic, recovery_policy, eps_risk
+            safety_critic,
+            recovery_policy,
+            eps_risk,
         )
 
     def select(

@@ -227,8 +227,12 @@ def run_one(
     """Runs (or resumes) one trial; importable, so pool and submitit workers can call it."""
     from srlvic import trainer
 
+    import logging
+
     config = ml_collections.ConfigDict(_tuples(config_data))
     prepare_trial(config, path)
+    # The trainer logs to the trial's log.txt; keep the console for the progress bars.
+    logging.getLogger("srlvic").propagate = False
     summary = dict(trainer.run_trial(config, path, progress=progress) or {})
     if summary.get("stopped"):
         return summary
@@ -258,7 +262,7 @@ def ensure_offline_dataset(config: ml_collections.ConfigDict, path: str) -> None
     if npz.exists() and sidecar.exists():
         return
     print(f"[{config.name}] collecting the offline dataset once for the batch: {npz}", file=sys.stderr)
-    offline.load_or_collect(config, dataset_dir, lambda seed: trainer._make_env(config, seed))
+    offline.load_or_collect(config, dataset_dir, lambda seed: trainer.make_env(config, seed))
 
 
 # Set in each pool worker by _init_worker: the queue the worker reports its progress on.

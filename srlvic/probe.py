@@ -75,16 +75,16 @@ def probe_run(run: str, n: int | None = None) -> tuple[str, list[dict[str, Any]]
     from srlvic import trainer
     from srlvic.evaluate import load_trial
 
-    config, state = load_trial(run)
-    if state.agents.safety_critic is None:
+    config, agents = load_trial(run)
+    if agents.safety_critic is None:
         raise LaunchError(
             f"--run={run}: config.agent.algorithm={config.agent.algorithm!r} has no safety critic to probe"
         )
     seed = int(config.seed)
-    env = trainer._make_env(config, trainer.derived_seed(seed, _PROBE))
+    env = trainer.make_env(config, trainer.derived_seed(seed, _PROBE))
     rng = np.random.default_rng(trainer.derived_seed(seed, _PROBE, 1))
     n = int(config.protocol.probe_actions) if n is None else int(n)
-    rows = probe_rows(config, state.agents.safety_critic, env, n, rng)
+    rows = probe_rows(config, agents.safety_critic, env, n, rng)
     path = os.path.join(run, PROBE_CSV)
     records.write_csv_atomic(path, rows, PROBE_COLUMNS)
     return path, rows

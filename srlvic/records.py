@@ -39,6 +39,15 @@ STEPS_CSV = "steps.csv"
 PRETRAIN_CSV = "pretrain.csv"
 
 
+def _file_mode() -> int:
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+_FILE_MODE = _file_mode()
+
+
 def write_atomic(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> None:
     """Calls `write(file)` on a temp file beside `path`, fsyncs it and renames it onto `path`.
 
@@ -49,6 +58,7 @@ def write_atomic(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) ->
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, _FILE_MODE)  # mkstemp makes 0600; records are meant to be shared
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()

@@ -1,11 +1,12 @@
 """Replay buffers in preallocated float32 numpy rings (S16, S19).
 
-- `ReplayBuffer`: the task buffer (obs, act, rew, next_obs, mask), uniform sampling with replacement.
+- `ReplayBuffer`: the task buffer (obs, act, rew, next_obs, mask), uniform sampling with
+  replacement.
 - `ConstraintBuffer`: the safety buffer (obs, act, cost, next_obs, mask) with full 9-D observations
-  (S16: a' comes from the task policy on s'). It keeps the violating (cost > 0) and safe slot indices
-  incrementally, so a batch holds exactly int(batch * pos_fraction) violating transitions, drawn without
-  replacement, and the rest safe ones (also without replacement). pos_fraction <= 0 means uniform
-  sampling over everything (Recovery RL's pos_fraction = -1).
+  (S16: a' comes from the task policy on s'). It keeps the violating (cost > 0) and safe slot
+  indices incrementally, so a batch holds exactly int(batch * pos_fraction) violating transitions,
+  drawn without replacement, and the rest safe ones (also without replacement). pos_fraction <= 0
+  means uniform sampling over everything (Recovery RL's pos_fraction = -1).
 
 mask = 1 - terminal (a time-limit cut is not terminal). `sample` needs an explicit
 `np.random.Generator`, so batch order is part of the trainer's seeded state. `state_dict` keeps only
@@ -104,7 +105,8 @@ class ReplayBuffer(_Ring):
 
     def __init__(self, capacity: int, obs_dim: int, act_dim: int):
         super().__init__(
-            capacity, {"obs": obs_dim, "act": act_dim, "rew": None, "next_obs": obs_dim, "mask": None}
+            capacity,
+            {"obs": obs_dim, "act": act_dim, "rew": None, "next_obs": obs_dim, "mask": None},
         )
 
     def can_sample(self, batch_size: int) -> bool:
@@ -121,12 +123,14 @@ class ConstraintBuffer(_Ring):
 
     def __init__(self, capacity: int, obs_dim: int, act_dim: int, pos_fraction: float):
         super().__init__(
-            capacity, {"obs": obs_dim, "act": act_dim, "cost": None, "next_obs": obs_dim, "mask": None}
+            capacity,
+            {"obs": obs_dim, "act": act_dim, "cost": None, "next_obs": obs_dim, "mask": None},
         )
         if pos_fraction >= 1.0:
             raise ValueError(f"pos_fraction must be < 1, got {pos_fraction}")
         self.pos_fraction = pos_fraction
-        # Two index sets (violating = 0, safe = 1) as dense arrays with swap-remove: _members[s][:n[s]]
+        # Two index sets (violating = 0, safe = 1) as dense arrays with swap-remove:
+        # _members[s][:n[s]]
         # lists the slots of set s, _where[slot] is the slot's position in its set.
         self._members = np.zeros((2, self.capacity), dtype=np.int64)
         self._count = [0, 0]

@@ -53,9 +53,18 @@ CHECKPOINT_VERSION = 1
 _TRAIN_ENV, _EVAL_ENV, _NUMPY, _AGENTS, _BATCHES = range(5)
 
 
+# seed_base of the final test (S29) and of `python -m srlvic.evaluate`: both draw the same starts.
+FINAL_TEST_SEED_BASE = (1,)
+
+
 def derived_seed(seed: int, *purpose: int) -> int:
     """A 31-bit seed derived from the trial seed and a purpose path, independent across purposes."""
     return int(np.random.SeedSequence([int(seed), *map(int, purpose)]).generate_state(1)[0] >> 1)
+
+
+def eval_env_seed(seed: int) -> int:
+    """The seed of a trial's evaluation env (its starts are reseeded per episode anyway)."""
+    return derived_seed(seed, _EVAL_ENV)
 
 
 def make_env(config, seed: int):
@@ -271,10 +280,13 @@ def _steps_selected(episode: int, every: int, total: int) -> bool:
     return episode % every == 0 or episode == total - 1
 
 
-def _dataset_dir(config, trial_dir: Path) -> Path:
+def dataset_dir(config, trial_dir: str | os.PathLike) -> Path:
     """offline.dataset_dir; relative = under the workdir (trial_dir is WORKDIR/name/seed_n)."""
     d = Path(os.path.expanduser(str(config.offline.dataset_dir)))
-    return d if d.is_absolute() else trial_dir.parent.parent / d
+    return d if d.is_absolute() else Path(trial_dir).parent.parent / d
+
+
+_dataset_dir = dataset_dir  # old name, used by srlvic.launch
 
 
 def _setup_logging(trial_dir: Path) -> logging.Handler:
@@ -299,7 +311,7 @@ def _counts(c: Counters) -> dict[str, Any]:
 def _offline_stage(config, trial_dir: Path, state: TrainState) -> None:
     """S21 + S22: load (or collect) the cached dataset into the constraint buffer and pre-train."""
     data, meta = offline.load_or_collect(
-        config, _dataset_dir(config, trial_dir), lambda s: make_env(config, s)
+        config, dataset_dir(config, trial_dir), lambda s: make_env(config, s)
     )
     a = config.agent
     scaler = ObsScaler(a.force_scale, a.torque_scale, a.position_scale)
@@ -362,7 +374,7 @@ def run_trial(
             records.write_json_atomic(trial_dir / "config.json", {"config": config.to_dict()})
 
         env = make_env(config, derived_seed(seed, _TRAIN_ENV))
-        eval_env = make_env(config, derived_seed(seed, _EVAL_ENV))
+        eval_env = make_env(config, eval_env_seed(seed))
         records.write_json_atomic(trial_dir / "maze.json", env.layout.as_dict())
         scaler = ObsScaler(a.force_scale, a.torque_scale, a.position_scale)
 
@@ -480,7 +492,7 @@ def run_trial(
         # S29: the final test.
         t0 = time.perf_counter()
         final_rows = evaluate_policy(config, agents, eval_env, int(proto.final_test_episodes),
-                                     seed_base=(1,), gate=gate)
+                                     seed_base=FINAL_TEST_SEED_BASE, gate=gate)
         records.write_csv_atomic(trial_dir / records.EVALUATION_CSV, final_rows,
                                  records.EVALUATION_COLUMNS)
         summary = {

@@ -4,6 +4,7 @@ Spheres with a free joint, condim 6 (torsional and rolling friction stop them fr
 indefinitely), `priority` so the ball's friction governs its pairs (calibration_notes 3). Mass,
 radius, friction, condim and priority come from the task config (`ball_*`); positions are set by
 the task at every episode start (a row along the centreline from `ball_start_s`).
+Bitmasks contype 2 / conaffinity 11: balls touch walls, table, each other and the peg cylinder.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ class Ball(composer.Entity):
         self._geom = body.add(
             "geom", name="ball", type="sphere", size=(radius,), mass=mass,
             friction=tuple(friction), condim=condim, priority=priority,
-            contype=1, conaffinity=1, rgba=(0.75, 0.1, 0.1, 1),
+            contype=2, conaffinity=11, rgba=(0.75, 0.1, 0.1, 1),
         )
         self.radius = radius
 

@@ -14,8 +14,6 @@
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 from dm_control import composer
 
@@ -54,16 +52,12 @@ class MazeEnv:
         self.task = MazeTask(task_cfg, controller_cfg)
         self.layout = self.task.layout
         self.horizon = int(task_cfg.horizon)
-        with warnings.catch_warnings():
-            # 'fast' runs one composer physics step per action (the rest in a raw loop).
-            warnings.simplefilter("ignore", DeprecationWarning)
-            self._env = composer.Environment(
-                self.task,
-                random_state=np.random.RandomState(seed),
-                n_sub_steps=1 if self.task.fast else None,
-                recompile_mjcf_every_episode=False,
-                strip_singleton_obs_buffer_dim=True,
-            )
+        self._env = composer.Environment(
+            self.task,
+            random_state=np.random.RandomState(seed),
+            recompile_mjcf_every_episode=False,
+            strip_singleton_obs_buffer_dim=True,
+        )
         self._noise_rng = np.random.RandomState(seed + 7919)
         self._noise = np.zeros(OBS_DIM)
         n = task_cfg.obs_noise
@@ -90,7 +84,8 @@ class MazeEnv:
         return obs
 
     def reset(self, start_xy: np.ndarray | None = None) -> np.ndarray:
-        """New episode; start_xy (maze frame, m) overrides the noisy entrance start (S5, S21, S30)."""
+        """New episode; start_xy (maze frame, m) overrides the noisy entrance start
+        (S5, S21, S30)."""
         if start_xy is not None:
             xy = np.asarray(start_xy, dtype=np.float64)
             if xy.shape != (2,) or not np.all(np.isfinite(xy)):

@@ -1,11 +1,11 @@
 """Maze layouts as data (S3): a centreline of straight segments and in-place 90-degree turns.
 
 A layout file `tasks/layouts/<name>.json` holds:
-- `heading`: the unit direction into the maze at the entrance (maze frame, the entrance centre is the
-  origin);
-- `segments`: a list of `{"straight": length_m}` and `{"turn": "left" | "right"}` items. The centreline
-  is the polyline through the straight sections (turns add no length), so shape_1's centreline is
-  27.35 + 15 + 28 = 70.35 cm;
+- `heading`: the unit direction into the maze at the entrance (maze frame, the entrance centre
+  is the origin);
+- `segments`: a list of `{"straight": length_m}` and `{"turn": "left" | "right"}` items. The
+  centreline is the polyline through the straight sections (turns add no length), so shape_1's
+  centreline is 27.35 + 15 + 28 = 70.35 cm;
 - `offline_points_s`: arc lengths of the S21 offline start points (along the centreline, at the
   turns and near the balls);
 - `extra_walls`: optional short wall segments `{"from": [x, y], "to": [x, y]}` ("complex", S34).

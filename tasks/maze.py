@@ -6,6 +6,7 @@ pairs cost nothing). The maze frame (origin at the entrance centre, on the floor
 for the default layouts) sits at `maze_origin + (0, 0, table_height)` in the robot base frame, with
 its axes parallel to the base frame's. Walls are `wall_height` tall and `wall_thickness` thick; the
 channel is `channel_width` wide; every turn has an outer-corner chamfer (`tasks/layouts.py`).
+Walls and table: contype 1, conaffinity 6 (balls and the peg capsule collide with them; see peg.py).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from dm_control import composer, mjcf
+from dm_control import composer
 
 from tasks.layouts import Layout
 
@@ -36,7 +37,8 @@ class MazeArena(composer.Arena):
         self.origin = np.array(
             [maze_origin[0], maze_origin[1], maze_origin[2] + table_height], dtype=float
         )
-        # S9: 1 ms physics; implicitfast integrates joint-level terms implicitly (control_notes 1.3).
+        # S9: 1 ms physics; implicitfast integrates joint-level terms implicitly
+        # (control_notes 1.3).
         root.option.timestep = physics_timestep
         root.option.integrator = "implicitfast"
         root.visual.headlight.ambient = (0.4, 0.4, 0.4)
@@ -49,7 +51,7 @@ class MazeArena(composer.Arena):
         hx, hy = (hi - lo) / 2
         root.worldbody.add(
             "geom", name="table", type="box", pos=(cx, cy, oz - 0.01), size=(hx, hy, 0.01),
-            rgba=(0.55, 0.45, 0.35, 1), contype=1, conaffinity=1,
+            rgba=(0.55, 0.45, 0.35, 1), contype=1, conaffinity=6,
         )
         maze = root.worldbody.add("body", name="maze", pos=tuple(self.origin))
         self._walls = []
@@ -59,7 +61,7 @@ class MazeArena(composer.Arena):
                     "geom", name=f"wall_{i}", type="box",
                     pos=(w.center[0], w.center[1], wall_height / 2),
                     size=(w.half_length, w.half_thickness, wall_height / 2),
-                    euler=(0, 0, w.yaw), rgba=(0.3, 0.35, 0.45, 1), contype=1, conaffinity=1,
+                    euler=(0, 0, w.yaw), rgba=(0.3, 0.35, 0.45, 1), contype=1, conaffinity=6,
                 )
             )
         self._maze_body = maze

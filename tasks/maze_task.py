@@ -67,7 +67,13 @@ class MazeTask(composer.Task):
         if abs(self.n_substeps * task_cfg.physics_timestep - task_cfg.action_period) > 1e-9:
             raise ValueError("task.action_period must be a multiple of task.physics_timestep")
         self.fast = controller_cfg.implementation == "fast"
-        self.set_timesteps(task_cfg.action_period, task_cfg.physics_timestep)
+        self.action_period = float(task_cfg.action_period)
+        # 'fast': composer sees one physics step per action (control_timestep = physics timestep);
+        # the other n_substeps - 1 run in `before_step`. `action_period` is the real RL period.
+        self.set_timesteps(
+            task_cfg.physics_timestep if self.fast else task_cfg.action_period,
+            task_cfg.physics_timestep,
+        )
         self.start_xy_override = None
         # Optional callable(task) after every physics step (calibration, tests); None in training.
         self.monitor = None
@@ -106,13 +112,13 @@ class MazeTask(composer.Task):
         self._ctrl = d.ctrl[self._act_ids[0]: self._act_ids[0] + 7]
         self._tip_id = bind(self.peg.tip_site).element_id
         self._ft_id = bind(self.peg.ft_site).element_id
-        self._peg_geom = bind(self.peg.geom).element_id
+        self._peg_geoms = [int(g) for g in bind(self.peg.geoms).element_id]
         self._ball_qpos, self._ball_dof = [], []
         for frame in self._ball_frames:
             jid = m.body_jntadr[physics.bind(frame).element_id]
             self._ball_qpos.append(int(m.jnt_qposadr[jid]))
             self._ball_dof.append(int(m.jnt_dofadr[jid]))
-        self.sensor = ContactWrench(m, d, self._peg_geom, self._ft_id)
+        self.sensor = ContactWrench(m, d, self._peg_geoms, self._ft_id)
         c = self.ctrl_cfg
         self.controller = ImpedanceController(
             m, d, self._tip_id, self._dof_ids, c.kz, c.rot_factor, c.zeta, c.rz_damping,

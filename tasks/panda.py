@@ -8,8 +8,8 @@ downloaded. Deliberate choices (control_notes 1.3):
   robot compensates its own friction; the published negative damping of joint 6 is not physical);
 - exactly ONE gravity-compensation path: no `gravcomp` attribute anywhere; the impedance law adds
   `qfrc_bias` (Coriolis + gravity, S8);
-- primitive capsule visuals only; arm links never collide (contype = conaffinity = 0): the peg is the
-  only robot part that touches the maze (S1).
+- primitive capsule visuals only; arm links never collide (contype = conaffinity = 0): the peg
+  is the only robot part that touches the maze (S1).
 Joints are named `joint1`..`joint7` (namescope prefix `panda/` in the compiled model); the flange
 frame is the site `flange` (z axis out of the wrist), where the peg attaches.
 """

@@ -1,13 +1,18 @@
 """Peg flange with force/torque sensing (S1, S2).
 
-Geometry: a peg of diameter 2 * peg_radius and overall length peg_length along the flange z axis.
-The collision shape is a capsule of the same radius and overall length (analytic, two-point side
-contact against box walls; a cylinder-box pair needs general CCD and returns one wobbling contact,
-control_notes 4.1). The only difference to a cylinder is the rounded tip, which never touches the
-floor (S3: the tip works above it).
+Geometry: a peg of diameter 2 * peg_radius and overall length peg_length along the flange z axis,
+as two collision geoms of the same radius and length that split the work (bitmasks below):
+- `peg` (capsule) touches walls and the table: analytic two-point side contact against boxes (a
+  cylinder-box pair needs general CCD and returns one wobbling contact, control_notes 4.1);
+- `peg_side` (cylinder) touches the balls: its side is vertical down to the tip, so a ball pushed
+  at its equator pushes back horizontally. A capsule's round tip meets a ball centre below the
+  capsule's core segment, the normal tilts upwards, and at Kz = 1000 N/m the peg climbs over the
+  ball (measured: 19 mm lift at 30 N).
+Collision bitmasks (contype / conaffinity): walls and table 1 / 6, balls 2 / 11, peg capsule 4 / 0,
+peg cylinder 8 / 0, arm links 0 / 0.
 
-Sites: `ft` (the F/T sensor origin, at the wrist flange) and `tip` (the peg tip, the controlled point
-and the reported position [Px, Py, Pz], S2).
+Sites: `ft` (the F/T sensor origin, at the wrist flange) and `tip` (the peg tip, the controlled
+point and the reported position [Px, Py, Pz], S2).
 
 F/T contact wrench (S2), computed by `contact_wrench` from MuJoCo's contact solution
 (`mj_contactForce` summed over every contact of the peg geom), so the peg's own weight and inertia
@@ -15,8 +20,8 @@ are never counted:
 - frame: axes aligned with the maze frame (= world axes, the maze is not rotated), not with the
   peg, whose roll is free (S9);
 - origin: torques are taken about the `ft` site;
-- sign: the wrench the ENVIRONMENT exerts ON THE PEG. A push into a wall on the +y side reads Fy < 0;
-  a free-moving peg reads exactly 0.
+- sign: the wrench the ENVIRONMENT exerts ON THE PEG. A push into a wall on the +y side reads
+  Fy < 0; a free-moving peg reads exactly 0.
 """
 
 from __future__ import annotations
@@ -39,8 +44,12 @@ class Peg(composer.Entity):
                  + (mass * radius**2 / 2,))
         self._geom = body.add(
             "geom", name="peg", type="capsule", fromto=(0, 0, radius, 0, 0, length - radius),
-            size=(radius,), contype=1, conaffinity=1, condim=3, rgba=(0.85, 0.45, 0.1, 1),
+            size=(radius,), contype=4, conaffinity=0, condim=3, rgba=(0.85, 0.45, 0.1, 1),
             mass=0,
+        )
+        self._side_geom = body.add(
+            "geom", name="peg_side", type="cylinder", pos=(0, 0, half), size=(radius, half),
+            contype=8, conaffinity=0, condim=3, rgba=(0.85, 0.45, 0.1, 0.3), mass=0, group=3,
         )
         self._ft_site = body.add("site", name="ft", pos=(0, 0, 0), size=(0.004,), group=4)
         self._tip_site = body.add("site", name="tip", pos=(0, 0, length), size=(0.004,),
@@ -55,6 +64,10 @@ class Peg(composer.Entity):
         return self._geom
 
     @property
+    def geoms(self):
+        return (self._geom, self._side_geom)
+
+    @property
     def ft_site(self):
         return self._ft_site
 
@@ -64,18 +77,18 @@ class Peg(composer.Entity):
 
 
 class ContactWrench:
-    """Preallocated contact-wrench reader for one geom (S2); see the module docstring."""
+    """Preallocated contact-wrench reader for the peg geoms (S2); see the module docstring."""
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, geom_id: int, site_id: int):
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, geom_ids, site_id: int):
         self._m, self._d = model, data
-        self._geom = geom_id
+        self._geoms = frozenset(int(g) for g in geom_ids)
         self._site_xpos = data.site_xpos[site_id]
         self._f6 = np.zeros(6)
         self.wrench = np.zeros(6)
 
     def compute(self) -> np.ndarray:
         """Contact wrench [Fx, Fy, Fz, Tx, Ty, Tz] on the peg, maze axes, about the ft site."""
-        m, d, g = self._m, self._d, self._geom
+        m, d, peg = self._m, self._d, self._geoms
         w = self.wrench
         w[:] = 0.0
         ncon = d.ncon
@@ -84,14 +97,17 @@ class ContactWrench:
         con = d.contact
         for i in range(ncon):
             g1, g2 = con.geom1[i], con.geom2[i]
-            if g1 != g and g2 != g:
+            if g1 in peg:
+                sign = -1.0
+            elif g2 in peg:
+                sign = 1.0
+            else:
                 continue
             if con.efc_address[i] < 0:
                 continue
             mujoco.mj_contactForce(m, d, i, self._f6)
             frame = con.frame[i].reshape(3, 3)
-            # Contact force in contact frame acts on geom2 (normal points geom1 -> geom2).
-            sign = 1.0 if g2 == g else -1.0
+            # The contact-frame force acts on geom2 (the normal points from geom1 to geom2).
             f = sign * (frame.T @ self._f6[:3])
             tq = sign * (frame.T @ self._f6[3:])
             w[:3] += f

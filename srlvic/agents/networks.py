@@ -1,8 +1,8 @@
 """Network pieces shared by the task policy, the safety critic and the recovery policy.
 
-- `TwinQ`: two independent 2-hidden-layer MLPs on concat(input, action), stored as stacked weights
-  (2, in, out) so both twins run in one batched matmul per layer. `frozen_*` entry points use detached
-  weights, so a loss through them (actor, recovery) never builds or fills critic gradients.
+- `TwinQ`: two independent 2-hidden-layer MLPs on concat(input, action). `no_grad` (targets) runs
+  without autograd; `frozen*` (actor, recovery losses) give gradients to the action only, never
+  building or filling critic gradients.
 - `GaussianActor`: the SAC tanh-Gaussian actor (S19).
 - `polyak_`: target update theta' <- theta' + tau (theta - theta') as one foreach kernel.
 
@@ -29,6 +29,10 @@ def linear(in_dim: int, out_dim: int) -> nn.Linear:
     return layer
 
 
+def _relu_grad(grad: Tensor, relu_out: Tensor) -> Tensor:
+    return torch.ops.aten.threshold_backward(grad, relu_out, 0.0)
+
+
 def polyak_(target: list[Tensor], online: list[Tensor], tau: float) -> None:
     """theta_target <- (1 - tau) theta_target + tau theta_online, in place, one foreach call."""
     with torch.no_grad():
@@ -36,7 +40,7 @@ def polyak_(target: list[Tensor], online: list[Tensor], tau: float) -> None:
 
 
 class TwinQ(nn.Module):
-    """Q1, Q2 (input, action) -> (2, B): two independent MLPs run as one batched matmul per layer.
+    """Q1, Q2 (input, action) -> (2, B): two independent Linear-ReLU-Linear-ReLU-Linear MLPs.
 
     head: 'linear' (reward critic) or 'sigmoid' (Q_risk, S16: outputs in (0, 1)).
     """
@@ -46,37 +50,39 @@ class TwinQ(nn.Module):
         if head not in ("linear", "sigmoid"):
             raise ValueError(f"head must be 'linear' or 'sigmoid', got {head!r}")
         self.head = head
-        dims = [in_dim + act_dim, hidden, hidden, 1]
-        self.weights = nn.ParameterList()
-        self.biases = nn.ParameterList()
-        for d_in, d_out in zip(dims[:-1], dims[1:], strict=True):
-            w = torch.empty(2, d_in, d_out)
-            for k in range(2):  # each twin is its own (d_in, d_out) layer
-                nn.init.xavier_uniform_(w[k].T)
-            self.weights.append(nn.Parameter(w))
-            self.biases.append(nn.Parameter(torch.zeros(2, 1, d_out)))
+        self.twins = nn.ModuleList(
+            nn.Sequential(
+                linear(in_dim + act_dim, hidden),
+                nn.ReLU(),
+                linear(hidden, hidden),
+                nn.ReLU(),
+                linear(hidden, 1),
+            )
+            for _ in range(2)
+        )
 
-    def _run(self, x: Tensor, act: Tensor, weights, biases) -> Tensor:
-        h = torch.cat([x, act], dim=-1)  # (B, in + act)
-        h = torch.relu(torch.matmul(h, weights[0]) + biases[0])  # broadcast -> (2, B, H)
-        h = torch.relu(torch.baddbmm(biases[1], h, weights[1]))
-        q = torch.baddbmm(biases[2], h, weights[2]).squeeze(-1)  # (2, B)
+    def _layers(self, k: int) -> tuple[nn.Linear, nn.Linear, nn.Linear]:
+        return self.twins[k][0], self.twins[k][2], self.twins[k][4]
+
+    def _out(self, q: Tensor) -> Tensor:
         return torch.sigmoid(q) if self.head == "sigmoid" else q
 
     def forward(self, x: Tensor, act: Tensor) -> Tensor:
         """Q_k(x, act) for k = 1, 2 with gradients to the weights, shape (2, B)."""
-        return self._run(x, act, list(self.weights), list(self.biases))
+        xu = torch.cat([x, act], dim=-1)
+        return self._out(torch.stack([twin(xu).squeeze(-1) for twin in self.twins]))
 
     @torch.no_grad()
     def _twin_activations(self, x: Tensor, act: Tensor) -> tuple[list, list, Tensor]:
-        """No-grad forward, one plain GEMM per twin and layer (cheaper than bmm without autograd);
-        returns the hidden activations h1[k], h2[k] and the outputs (2, B)."""
+        """No-grad forward; returns the hidden activations h1[k], h2[k] and the outputs (2, B)."""
         xu = torch.cat([x, act], dim=-1)
-        (w1, w2, w3), (b1, b2, b3) = self.weights, self.biases
-        h1 = [torch.addmm(b1[k], xu, w1[k]).relu_() for k in range(2)]
-        h2 = [torch.addmm(b2[k], h1[k], w2[k]).relu_() for k in range(2)]
-        q = torch.stack([torch.addmm(b3[k], h2[k], w3[k]).squeeze(-1) for k in range(2)])
-        return h1, h2, (q.sigmoid_() if self.head == "sigmoid" else q)
+        h1, h2, q = [], [], []
+        for k in range(2):
+            l1, l2, l3 = self._layers(k)
+            h1.append(torch.addmm(l1.bias, xu, l1.weight.T).relu_())
+            h2.append(torch.addmm(l2.bias, h1[k], l2.weight.T).relu_())
+            q.append(torch.addmm(l3.bias, h2[k], l3.weight.T).squeeze(-1))
+        return h1, h2, self._out(torch.stack(q))
 
     def no_grad(self, x: Tensor, act: Tensor) -> Tensor:
         """Q_k(x, act), shape (2, B), without autograd (Bellman targets)."""
@@ -84,27 +90,34 @@ class TwinQ(nn.Module):
 
     def frozen(self, x: Tensor, act: Tensor) -> Tensor:
         """Same value as forward, but gradients reach only `x`/`act`, never the weights."""
-        return self._run(
-            x, act, [w.detach() for w in self.weights], [b.detach() for b in self.biases]
-        )
+        xu = torch.cat([x, act], dim=-1)
+        q = []
+        for k in range(2):
+            l1, l2, l3 = self._layers(k)
+            h = torch.relu(nn.functional.linear(xu, l1.weight.detach(), l1.bias.detach()))
+            h = torch.relu(nn.functional.linear(h, l2.weight.detach(), l2.bias.detach()))
+            q.append(nn.functional.linear(h, l3.weight.detach(), l3.bias.detach()).squeeze(-1))
+        return self._out(torch.stack(q))
 
     def frozen_select(self, x: Tensor, act: Tensor, reduce: str) -> Tensor:
         """min_k (reduce='min') or max_k ('max') of Q_k(x, act), shape (B,), differentiable in `act`
-        only, the weights frozen. Same value and gradient as `frozen(x, act).min(0)/.max(0)`, cheaper:
-        the gradient of a min/max over the twins flows through one twin per sample, so each sample
-        is backpropagated through its selected twin only (half the backward GEMM rows)."""
+        only, the weights frozen. Same value and gradient as `frozen(x, act).min(0)/.max(0)`, but
+        cheaper: the gradient of a min/max over the twins flows through one twin per sample, so
+        each sample is backpropagated through its selected twin only (half the backward GEMM rows).
+        """
         h1, h2, q = self._twin_activations(x, act)
         with torch.no_grad():
             pick = q.argmin(0) if reduce == "min" else q.argmax(0)
             q_sel = q.gather(0, pick.unsqueeze(0)).squeeze(0)
             dq = q_sel * (1.0 - q_sel) if self.head == "sigmoid" else torch.ones_like(q_sel)
-            (w1, w2, w3), act_dim = self.weights, act.shape[-1]
             d_act = torch.empty_like(act)
             for k in range(2):
+                l1, l2, l3 = self._layers(k)
                 rows = (pick == k).nonzero().squeeze(1)
-                g2 = (dq[rows, None] * w3[k, :, 0]) * (h2[k][rows] > 0)  # dq/dz2, (n, H)
-                g1 = torch.mm(g2, w2[k].T) * (h1[k][rows] > 0)  # dq/dz1
-                d_act[rows] = torch.mm(g1, w1[k, -act_dim:].T)  # dq/dact
+                # _relu_grad(g, h) = g * (h > 0), the ReLU backward as one kernel.
+                g2 = _relu_grad(dq[rows, None] * l3.weight[0], h2[k][rows])  # dq/dz2, (n, H)
+                g1 = _relu_grad(torch.mm(g2, l2.weight), h1[k][rows])  # dq/dz1
+                d_act[rows] = torch.mm(g1, l1.weight[:, -act.shape[-1] :])  # dq/dact
         # Value q_sel, gradient d_act with respect to act (first-order surrogate, exact here).
         return q_sel + (act * d_act).sum(-1) - (act.detach() * d_act).sum(-1)
 
@@ -133,7 +146,9 @@ class GaussianActor(nn.Module):
         # log N(u; mean, std) = -noise^2/2 - log_std - log(2 pi)/2;
         # log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)), the stable form of the correction.
         log_prob = (
-            -0.5 * noise.pow(2) - log_std - 0.5 * math.log(2 * math.pi)
+            -0.5 * noise.pow(2)
+            - log_std
+            - 0.5 * math.log(2 * math.pi)
             - 2.0 * (_LOG2 - u - nn.functional.softplus(-2.0 * u))
         ).sum(-1)
         return torch.tanh(u), log_prob

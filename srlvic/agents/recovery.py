@@ -1,9 +1,10 @@
 """Recovery policy pi_rec(w) (S17): a DDPG-style actor that minimises max_k Q_risk_k(w, pi_rec(w)).
 
-As Recovery RL's MF recovery: mean = tanh(MLP(w)), a learned state-independent log_std (initial std
-`init_std`, normalised action units), reparameterised samples a~ = mean + std * noise through which the
-risk gradient reaches mean and log_std; no entropy term, no target actor. The loss sees the unclipped
-sample (as Recovery RL). Deliberate difference (S14): every action it hands out is clipped to [-1, 1].
+As Recovery RL's MF recovery: mean = tanh(MLP(w)), a learned state-independent log_std (initial
+std `init_std`, normalised action units), reparameterised samples a~ = mean + std * noise through
+which the risk gradient reaches mean and log_std; no entropy term, no target actor. The loss sees
+the unclipped sample (as Recovery RL). Deliberate difference (S14): every action it hands out is
+clipped to [-1, 1].
 """
 
 from __future__ import annotations
@@ -25,7 +26,10 @@ class RecoveryMLP(nn.Module):
     def __init__(self, wrench_dim: int, act_dim: int, hidden: int, init_std: float):
         super().__init__()
         self.net = nn.Sequential(
-            linear(wrench_dim, hidden), nn.ReLU(), linear(hidden, hidden), nn.ReLU(),
+            linear(wrench_dim, hidden),
+            nn.ReLU(),
+            linear(hidden, hidden),
+            nn.ReLU(),
             linear(hidden, act_dim),
         )
         self.log_std = nn.Parameter(torch.full((act_dim,), math.log(init_std)))
@@ -60,13 +64,17 @@ class RecoveryPolicy:
         return np.clip(a[0].numpy().astype(np.float64), -1.0, 1.0)
 
     def update(self, batch: dict[str, Tensor], safety_critic) -> dict[str, Tensor]:
-        """One step on mean_b max_k Q_risk_k(w_b, a~_b), Q_risk frozen. batch: obs (first dims = w)."""
+        """One step on mean_b max_k Q_risk_k(w_b, a~_b), Q_risk frozen. batch: obs (first dims =
+        w)."""
         wrench = batch["obs"][:, : safety_critic.wrench_dim]
         loss = safety_critic.frozen_risk(wrench, self.sample(wrench)).mean()
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         self.opt.step()
-        return {"recovery_loss": loss.detach(), "recovery_std": self.policy.log_std.detach().exp().mean()}
+        return {
+            "recovery_loss": loss.detach(),
+            "recovery_std": self.policy.log_std.detach().exp().mean(),
+        }
 
     def state_dict(self) -> dict:
         return {

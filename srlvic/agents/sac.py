@@ -1,8 +1,9 @@
 """SAC task policy (S19), in the normalised action space [-1, 1]^act_dim.
 
-Twin critics with a Polyak target, tanh-Gaussian actor, fixed or learned temperature, as Recovery RL's
-SAC (pranz24) but without its quirks: the actor loss runs after the critic step through a frozen critic
-(no critic gradients built), no `.item()` in the update, fused Adam and a foreach Polyak update.
+Twin critics with a Polyak target, tanh-Gaussian actor, fixed or learned temperature, as Recovery
+RL's SAC (pranz24) but without its quirks: the actor loss runs after the critic step through a
+frozen critic (no critic gradients built), no `.item()` in the update, fused Adam and a foreach
+Polyak update.
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ def _adam(params, lr: float) -> torch.optim.Adam:
 
 
 class SAC:
-    """S19 task policy. All state (nets, targets, optimisers, log_alpha, RNG) is in `state_dict()`."""
+    """S19 task policy. All state (nets, targets, optimisers, log_alpha, RNG) is in
+    `state_dict()`."""
 
     def __init__(
         self,
@@ -73,7 +75,8 @@ class SAC:
         return np.clip(a[0].numpy().astype(np.float64), -1.0, 1.0)
 
     def update(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
-        """One gradient step of critic, actor (and temperature). batch: obs, act, rew, next_obs, mask."""
+        """One gradient step of critic, actor (and temperature). batch: obs, act, rew, next_obs,
+        mask."""
         obs, act, rew, next_obs, mask = (
             batch[k] for k in ("obs", "act", "rew", "next_obs", "mask")
         )
@@ -90,7 +93,8 @@ class SAC:
         critic_loss.backward()
         self.critic_opt.step()
 
-        # Actor: mean(alpha log pi(a~|s) - min_k Q_k(s, a~)), through the just-updated, frozen critic.
+        # Actor: mean(alpha log pi(a~|s) - min_k Q_k(s, a~)), through the just-updated, frozen
+        # critic.
         pi_act, log_prob = self.sample(obs)
         pi_q = self.critic.frozen_select(obs, pi_act, reduce="min")
         actor_loss = (alpha * log_prob - pi_q).mean()

@@ -1,9 +1,10 @@
 """Safety critic Q_risk(w, a) (S16): expected discounted future constraint violation.
 
 Input: the scaled 6-D wrench w (S15) and the normalised action. Twin MLPs with sigmoid heads; the
-MAX over the twins is the risk everywhere (Bellman target, gate, recovery loss), as Recovery RL does.
-Target: c + mask * gamma_risk * max_k Q'_k(w', a'), a' ~ task policy on the FULL scaled s' (9-D),
-so batches carry obs/next_obs of the task policy and the critic reads their first `wrench_dim` dims.
+MAX over the twins is the risk everywhere (Bellman target, gate, recovery loss), as Recovery RL
+does. Target: c + mask * gamma_risk * max_k Q'_k(w', a'), a' ~ task policy on the FULL scaled s'
+(9-D), so batches carry obs/next_obs of the task policy and the critic reads their first
+`wrench_dim` dims.
 """
 
 from __future__ import annotations
@@ -40,7 +41,8 @@ class SafetyCritic:
         self._target = list(self.q_risk_target.parameters())
 
     def risk(self, wrench: Tensor, act: Tensor) -> Tensor:
-        """max_k Q_risk_k(w, a) of the online net, shape (B,). Differentiable; use no_grad to gate."""
+        """max_k Q_risk_k(w, a) of the online net, shape (B,). Differentiable; use no_grad to
+        gate."""
         return self.q_risk(wrench, act).max(0).values
 
     def frozen_risk(self, wrench: Tensor, act: Tensor) -> Tensor:
@@ -54,7 +56,9 @@ class SafetyCritic:
         )
         with torch.no_grad():
             next_act, _ = task_policy.sample(next_obs)
-            next_risk = self.q_risk_target.no_grad(next_obs[:, : self.wrench_dim], next_act).max(0).values
+            next_risk = (
+                self.q_risk_target.no_grad(next_obs[:, : self.wrench_dim], next_act).max(0).values
+            )
             target = cost + mask * self.gamma_risk * next_risk
         q = self.q_risk(obs[:, : self.wrench_dim], act)  # (2, B)
         loss = (q - target).pow(2).mean(1).sum()  # MSE(Q1, target) + MSE(Q2, target)

@@ -27,6 +27,9 @@ import numpy as np
 
 from srlvic.control.stiffness import damping_from_stiffness
 
+# The clip ufunc itself: np.clip's Python wrapper costs several microseconds per call.
+_clip = getattr(getattr(np, "_core", None), "umath", np).clip
+
 
 class ImpedanceController:
     """Variable Cartesian impedance controller of one site on a 7-DoF arm (S8-S13)."""
@@ -95,7 +98,11 @@ class ImpedanceController:
         self._eye = np.eye(self.ndof)
         self._lo = np.zeros(self.ndof)
         self._hi = np.zeros(self.ndof)
-        self._tmp6 = np.zeros(6)
+        self._s = np.zeros(12)
+        self._gain = np.zeros((6, 12))
+        self._ns_k = np.zeros((self.ndof, self.ndof))
+        self._ns_d = np.zeros((self.ndof, self.ndof))
+        self._ns_c0 = np.zeros(self.ndof)
         self._tmp7 = np.zeros(self.ndof)
         self._neg_tau_max = -self.tau_max
 
@@ -106,6 +113,7 @@ class ImpedanceController:
         self.x_d[:] = x_d
         self.quat_d[:] = quat_d / np.linalg.norm(quat_d)
         self.q_posture[:] = q_posture
+        np.dot(self._ns_k, self.q_posture, out=self._ns_c0)
         self.tau_prev[:] = tau_init
         self.tau[:] = tau_init
 
@@ -115,6 +123,9 @@ class ImpedanceController:
         self.k[:] = (kx_star, ky_star, self.kz, r * kx_star, r * ky_star, 0.0)
         self.d[:] = damping_from_stiffness(self.k, self.zeta)
         self.d[5] = self.rz_damping
+        idx = np.arange(6)
+        self._gain[idx, idx] = self.k
+        self._gain[idx, idx + 6] = -self.d
 
     def set_target(self, x_d: np.ndarray, kx_star: float, ky_star: float) -> None:
         """One action (S13): new target position, gains, and the null-space projector from the
@@ -128,6 +139,9 @@ class ImpedanceController:
         J = self._J
         # N = I - J^T (J J^T)^-1 J  (S11); (J^T)^+ N = 0: no static task-space wrench.
         self.nullspace[:] = self._eye - J.T @ np.linalg.solve(J @ J.T, J)
+        np.multiply(self.nullspace, self.k_ns, out=self._ns_k)
+        np.multiply(self.nullspace, self.d_ns, out=self._ns_d)
+        np.dot(self._ns_k, self.q_posture, out=self._ns_c0)
 
     # ---- per physics step ---------------------------------------------------------------------
     def orientation_error(self) -> np.ndarray:
@@ -151,35 +165,30 @@ class ImpedanceController:
         return self._rotvec
 
     def compute(self) -> np.ndarray:
-        """Joint torques for the current state (after mj_step1); updates the rate-clamp memory."""
+        """Joint torques for the current state (after mj_step1); updates the rate-clamp memory.
+
+        Written for speed (about 20 numpy/MuJoCo calls, no allocation): s = [e; xdot] is one
+        12-vector so F = K e - D xdot is one matvec with G = [diag K, -diag D]."""
         mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self.site_id)
         J = self._J
-        e = self._e
-        np.subtract(self.x_d, self._x, out=e[:3])
-        np.dot(self._R, self._rotvec_world(), out=e[3:])
-        np.dot(J, self._qvel, out=self._xdot)
-        # F = K e + D (0 - xdot)
-        f = self._f
-        np.multiply(self.k, e, out=f)
-        np.multiply(self.d, self._xdot, out=self._tmp6)
-        f -= self._tmp6
+        s = self._s
+        np.subtract(self.x_d, self._x, out=s[:3])
+        np.dot(self._R, self._rotvec_world(), out=s[3:6])
+        np.dot(J, self._qvel, out=s[6:])
+        np.dot(self._gain, s, out=self._f)  # F = K e + D (0 - xdot)
         tau = self.tau
-        np.dot(f, J, out=tau)  # J^T f
+        np.dot(self._f, J, out=tau)  # J^T F
         tau += self._bias
-        # Null-space posture (S11).
-        tn = self._tau_ns
-        np.subtract(self.q_posture, self._q, out=tn)
-        tn *= self.k_ns
-        np.multiply(self._qvel, self.d_ns, out=self._tmp7)
-        tn -= self._tmp7
-        np.dot(self.nullspace, tn, out=self._tmp7)
-        tau += self._tmp7
+        # Null-space posture (S11): N (k_ns (q0 - q) - d_ns qdot) = c0 - Nk q - Nd qdot.
+        tau += self._ns_c0
+        np.dot(self._ns_k, self._q, out=self._tmp7)
+        tau -= self._tmp7
+        np.dot(self._ns_d, self._qvel, out=self._tmp7)
+        tau -= self._tmp7
         # Clamps: rate (1 Nm / ms), then magnitude (87 / 12 Nm).
         np.subtract(self.tau_prev, self.dtau_max, out=self._lo)
         np.add(self.tau_prev, self.dtau_max, out=self._hi)
-        np.maximum(tau, self._lo, out=tau)
-        np.minimum(tau, self._hi, out=tau)
-        np.maximum(tau, self._neg_tau_max, out=tau)
-        np.minimum(tau, self.tau_max, out=tau)
+        _clip(tau, self._lo, self._hi, out=tau)
+        _clip(tau, self._neg_tau_max, self.tau_max, out=tau)
         self.tau_prev[:] = tau
         return tau

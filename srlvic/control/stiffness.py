@@ -11,7 +11,8 @@ _DP_EPS = 1e-9
 def denormalise_action(
     action: np.ndarray, k_min: float, k_max: float, dp_max: float
 ) -> tuple[float, float, float, float]:
-    """[-1, 1]^4 -> (Kx, Ky, dPx, dPy): K affine onto [k_min, k_max], dP onto [-dp_max, dp_max] (S14)."""
+    """[-1, 1]^4 -> (Kx, Ky, dPx, dPy): K affine onto [k_min, k_max], dP onto
+    [-dp_max, dp_max] (S14)."""
     a = np.asarray(action, dtype=float)
     kx = k_min + 0.5 * (a[0] + 1.0) * (k_max - k_min)
     ky = k_min + 0.5 * (a[1] + 1.0) * (k_max - k_min)

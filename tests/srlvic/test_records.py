@@ -90,3 +90,36 @@ def test_scalar_log_writes_events(tmp_path):
     log.scalars({"episode/return": 1.0}, step=3)
     log.close()
     assert any(p.name.startswith("events.out.tfevents") for p in (tmp_path / "tb").iterdir())
+
+
+def test_concurrent_writers_never_expose_a_partial_file(tmp_path):
+    """Two workers writing the same file (e.g. one offline dataset): readers see whole files."""
+    import threading
+
+    path = tmp_path / "d.json"
+    payloads = [{"w": w, "data": list(range(5_000))} for w in range(2)]
+    records.write_json_atomic(path, payloads[0])
+    stop = threading.Event()
+    bad = []
+
+    def reader():
+        while not stop.is_set():
+            if json.loads(path.read_text())["data"][-1] != 4_999:
+                bad.append(1)
+
+    def writer(w):
+        for _ in range(20):
+            records.write_json_atomic(path, payloads[w])
+
+    r = threading.Thread(target=reader)
+    r.start()
+    ws = [threading.Thread(target=writer, args=(w,)) for w in range(2)]
+    for t in ws:
+        t.start()
+    for t in ws:
+        t.join()
+    stop.set()
+    r.join()
+    assert not bad
+    assert os.listdir(tmp_path) == ["d.json"]
+    assert path.stat().st_mode & 0o777 == records._FILE_MODE

@@ -33,7 +33,7 @@ def test_same_seed_same_records_and_resume_equals_uninterrupted(tmp_path):
     datasets = tmp_path / "datasets"
 
     def config():
-        c = smoke_config(datasets, episodes=4)
+        c = smoke_config(datasets, episodes=6)
         c.protocol.checkpoint_every = 2
         c.protocol.steps_every = 1
         c.protocol.eval_every = 1
@@ -66,8 +66,9 @@ def test_same_seed_same_records_and_resume_equals_uninterrupted(tmp_path):
     assert set(ckpt) >= {"agents", "task_buffer", "constraint_buffer", "rng", "batch_rng",
                          "torch_rng", "counters"}
     # stop_after_episodes: a clean stop (checkpoint, no final test), then the resume to the end.
-    stop = trainer.run_trial(config(), resumed, stop_after_episodes=3)
-    assert stop["stopped"] and stop["episodes"] == 3
+    stop = trainer.run_trial(config(), resumed, stop_after_episodes=5)
+    assert stop["stopped"] and stop["episodes"] == 5 and not (resumed / "DONE").exists()
+    assert trainer.load_checkpoint(resumed / trainer.CHECKPOINT)["counters"]["episode"] == 5
     summary_resumed = trainer.run_trial(config(), resumed)
     _assert_same(_records(full), _records(resumed))
     for k in ("episodes", "global_steps", "updates", "risk_updates", "successes", "violations",

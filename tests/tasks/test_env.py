@@ -1,0 +1,235 @@
+"""MazeEnv contract (WORKSPACE.md), S2 sign, S5 episode, S14 validation, seeding."""
+
+import copy
+import json
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+from tasks.env import MazeEnv
+
+INFO_KEYS = {"success", "violation", "left_entrance", "progress_m", "kx_star", "ky_star", "dpx",
+             "dpy", "force_norm", "sim_time_s"}
+
+
+def make(config, seed=0, **task):
+    cfg = copy.deepcopy(config)
+    for k, v in task.items():
+        setattr(cfg.task, k, v)
+    return MazeEnv(cfg.task, cfg.controller, seed)
+
+
+def test_reset_and_step_contract(config):
+    env = make(config)
+    obs = env.reset()
+    assert obs.shape == (9,) and obs.dtype == np.float64
+    np.testing.assert_allclose(obs[:6], 0.0)  # free peg reads zero contact wrench (S2)
+    assert obs[7] == pytest.approx(config.task.start_offset, abs=config.task.start_noise + 1e-3)
+    assert obs[8] == pytest.approx(config.task.tip_height, abs=1e-4)
+    obs, r, term, trunc, info = env.step(np.zeros(4))
+    assert obs.shape == (9,) and isinstance(r, float)
+    assert INFO_KEYS <= set(info)
+    assert not term and not trunc
+    assert info["sim_time_s"] == pytest.approx(config.task.action_period, abs=1e-9)
+    assert (info["kx_star"], info["ky_star"]) == pytest.approx((650.0, 650.0))
+    # Paper reward (S7): -c_pos * distance to the goal.
+    goal = np.array([*env.layout.goal, config.task.tip_height])
+    assert r == pytest.approx(-config.task.c_pos * np.linalg.norm(obs[6:] - goal))
+    json.dumps(env.layout.as_dict())
+
+
+@pytest.mark.parametrize(
+    "action, match",
+    [
+        (np.zeros(3), "shape"),
+        (np.zeros((1, 4)), "shape"),
+        (np.array([0, 0, np.nan, 0]), "NaN"),
+        (np.array([0, 0, 0, np.inf]), "NaN"),
+        (np.array([0, 1.01, 0, 0]), r"outside \[-1, 1\] at index \[1\]"),
+        ("abc", "numeric"),
+    ],
+)
+def test_bad_actions_raise_value_error(config, action, match):
+    env = make(config)
+    env.reset()
+    with pytest.raises(ValueError, match=match):
+        env.step(action)
+
+
+def test_step_before_reset_and_bad_start(config):
+    env = make(config)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(4))
+    with pytest.raises(ValueError, match="start_xy"):
+        env.reset(start_xy=np.array([np.nan, 0.0]))
+
+
+def _rollout(env, n, seed):
+    rng = np.random.RandomState(seed)
+    out = [env.reset()]
+    for _ in range(n):
+        obs, r, term, trunc, _ = env.step(rng.uniform(-1, 1, 4))
+        out.append(np.append(obs, r))
+        if term or trunc:
+            out.append(env.reset())
+    return out
+
+
+def test_same_seed_same_trajectory(config):
+    a = _rollout(make(config, seed=5), 12, 0)
+    b = _rollout(make(config, seed=5), 12, 0)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+    c = make(config, seed=6).reset()
+    assert not np.array_equal(a[0], c)  # the start noise is seeded
+
+
+def test_start_xy_override(config):
+    env = make(config)
+    obs = env.reset(start_xy=np.array([0.005, 0.12]))
+    np.testing.assert_allclose(obs[6:8], [0.005, 0.12], atol=1e-4)
+
+
+def _push(env, start, direction, k_norm=1.0, n=3):
+    env.reset(start_xy=np.asarray(start))
+    a = np.array([k_norm, k_norm, *direction])
+    for _ in range(n):
+        obs, *_ = env.step(a)
+    return obs
+
+
+def test_ft_sign_push_into_plus_y_wall(config):
+    # The top wall of the +x section (no balls): pushing +y reads Fy < 0 (S2).
+    env = make(config, ball_count=0)
+    obs = _push(env, [0.07, 0.2735 + 0.007], [0.0, 0.5])
+    assert obs[1] < -5.0 and abs(obs[0]) < 0.3 * abs(obs[1]) and abs(obs[2]) < 1.0
+
+
+def test_ft_sign_push_into_plus_x_and_minus_x_walls(config):
+    env = make(config, ball_count=0, force_threshold=1e9)
+    assert _push(env, [0.007, 0.12], [0.5, 0.0])[0] < -5.0
+    assert _push(env, [-0.007, 0.12], [-0.5, 0.0])[0] > 5.0
+
+
+def test_constant_stiffness_skips_projection(config):
+    env = make(config, constant_stiffness=300.0)
+    env.reset()
+    *_, info = env.step(np.array([1.0, -1.0, 0.3, 0.3]))
+    assert (info["kx_star"], info["ky_star"]) == (300.0, 300.0)
+
+
+def test_leaving_by_entrance_terminates(config):
+    env = make(config)
+    env.reset()
+    for _ in range(5):
+        _, r, term, trunc, info = env.step(np.array([-1.0, -1.0, 0.0, -1.0]))
+        if term:
+            break
+    assert term and info["left_entrance"] and not trunc
+    assert r < config.task.r_ent + 1.0
+
+
+def test_goal_terminates_with_reward(config):
+    env = make(config, ball_count=0, goal_tolerance=0.02)
+    env.reset(start_xy=env.layout.goal - np.array([0.0, 0.04]))
+    for _ in range(8):
+        _, r, term, _, info = env.step(np.array([0.0, 0.0, 0.0, 0.3]))
+        if term:
+            break
+    assert info["success"] and term and r > config.task.r_goal - 100
+
+
+def test_horizon_truncates(config):
+    env = make(config, horizon=2)
+    env.reset()
+    _, _, term, trunc, _ = env.step(np.zeros(4))
+    assert not trunc
+    _, _, term, trunc, _ = env.step(np.zeros(4))
+    assert trunc and not term
+
+
+def test_progress_reward_variant(config):
+    env = make(config, reward="progress")
+    env.reset()
+    _, r, *_ , info = env.step(np.array([0.0, 0.0, 0.0, 1.0]))
+    assert r > 1.0  # moved ~3 cm along the centreline: 100 * 0.03
+
+
+def test_panda_model_facts(config):
+    env = make(config)
+    m = env.physics.model.ptr
+    names = [m.joint(i).name for i in range(7)]
+    assert [n[-6:] for n in names] == [f"joint{i}" for i in range(1, 8)]
+    np.testing.assert_allclose(m.dof_armature[:7], config.controller.armature)
+    np.testing.assert_allclose(m.dof_damping[:7], 0.0)
+    np.testing.assert_allclose(m.dof_frictionloss[:7], 0.0)
+    assert not np.any(m.body_gravcomp)  # one gravity path: qfrc_bias in the law
+    np.testing.assert_allclose(m.actuator_ctrlrange[:, 1], config.controller.torque_limits)
+    for g in range(m.ngeom):
+        if m.body(m.geom_bodyid[g]).name.startswith("panda/link"):
+            assert m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0
+    # Moving link masses as published (16.062 kg) plus the peg.
+    arm_mass = sum(m.body_mass[b] for b in range(m.nbody)
+                   if m.body(b).name.startswith("panda/link") and m.body(b).name != "panda/link0")
+    assert arm_mass == pytest.approx(16.062, abs=2e-3)
+
+
+def test_home_pose_gravity_torques():
+    from tasks.panda import HOME_QPOS, Panda
+
+    panda = Panda(0.1, (87.0,) * 4 + (12.0,) * 3)
+    m = mujoco.MjModel.from_xml_string(panda.mjcf_model.to_xml_string())
+    d = mujoco.MjData(m)
+    d.qpos[:] = HOME_QPOS
+    mujoco.mj_forward(m, d)
+    flange = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "flange")
+    np.testing.assert_allclose(d.site_xpos[flange], [0.5545, 0, 0.6245], atol=1e-3)
+    np.testing.assert_allclose(d.qfrc_bias, [0, -25.2, 0, 18.5, 0.74, 1.65, 0], atol=0.06)
+
+
+def test_export_xml_cli(tmp_path):
+    out = tmp_path / "scene.xml"
+    res = subprocess.run([sys.executable, "-m", "tasks.export_xml", str(out)],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert m.nu == 7 and m.joint(0).name.endswith("joint1")
+    bad = subprocess.run([sys.executable, "-m", "tasks.export_xml", str(out),
+                          "--config.task.layout=nope"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "layout" in bad.stderr.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize("layout", ["shape_1", "shape_2", "shape_3", "complex"])
+def test_every_layout_resets_at_entrance_and_offline_points(config, layout):
+    env = make(config, layout=layout)
+    obs = env.reset()
+    assert obs[8] == pytest.approx(config.task.tip_height, abs=1e-4)
+    for p in env.layout.offline_points(6):
+        obs = env.reset(start_xy=p)
+        np.testing.assert_allclose(obs[6:8], p, atol=1e-4)
+        assert np.linalg.norm(obs[:3]) < 1.0  # not started inside a wall or a ball
+        m = env.physics.model.ptr
+        q = env.physics.data.qpos[:7]
+        assert np.all(q >= m.jnt_range[:7, 0]) and np.all(q <= m.jnt_range[:7, 1])
+    env.step(np.zeros(4))
+
+
+@pytest.mark.parametrize("signal", ["window_mean", "step_max"])
+def test_violation_signals(config, signal):
+    env = make(config, violation_signal=signal, ball_count=0)
+    obs = _push(env, [0.009, 0.12], [1.0, 0.0], n=1)
+    env2 = make(config, violation_signal="end", ball_count=0)
+    obs2 = _push(env2, [0.009, 0.12], [1.0, 0.0], n=1)
+    np.testing.assert_array_equal(obs, obs2)  # the signal choice never changes the physics
+
+
+def test_obs_noise_is_seeded_ou(config):
+    cfg = copy.deepcopy(config)
+    cfg.task.obs_noise.enabled = True
+    a, b = MazeEnv(cfg.task, cfg.controller, 1), MazeEnv(cfg.task, cfg.controller, 1)
+    oa, ob = a.reset(), b.reset()
+    np.testing.assert_array_equal(oa, ob)
+    assert np.std(a.step(np.zeros(4))[0][:3]) > 0.0

@@ -1,0 +1,71 @@
+"""S3, S21: layouts as data."""
+
+import json
+
+import numpy as np
+import pytest
+
+from tasks.layouts import available_layouts, load_layout
+
+
+def layout(name="shape_1"):
+    return load_layout(name, 0.05, 0.01, 0.03)
+
+
+def test_shape_1_centreline():
+    lay = layout()
+    assert lay.length == pytest.approx(0.7035)
+    np.testing.assert_allclose(lay.entrance, [0, 0])
+    np.testing.assert_allclose(lay.centreline, [[0, 0], [0, 0.2735], [0.15, 0.2735],
+                                                [0.15, 0.5535]], atol=1e-12)
+    np.testing.assert_allclose(lay.goal, [0.15, 0.5535])
+    np.testing.assert_allclose(lay.turn_s, [0.2735, 0.4235])
+
+
+def test_progress_and_entrance():
+    lay = layout()
+    assert lay.progress([0.003, 0.1]) == pytest.approx(0.1)
+    assert lay.progress([0.07, 0.27]) == pytest.approx(0.2735 + 0.07)
+    assert lay.progress([0.15, 0.6]) == pytest.approx(lay.length)
+    assert lay.left_entrance([0.0, -0.001]) and not lay.left_entrance([0.0, 0.001])
+
+
+@pytest.mark.parametrize("name", ["shape_1", "shape_2", "shape_3", "complex"])
+def test_every_layout_builds_and_serialises(name):
+    lay = layout(name)
+    d = json.loads(json.dumps(lay.as_dict()))
+    assert d["name"] == name and len(d["walls"]) >= 6
+    pts = lay.offline_points(6)
+    assert pts.shape == (6, 2)
+    # Offline points and the centreline samples lie in the free channel: no wall within the
+    # peg radius.
+    for s in np.linspace(0.0, lay.length, 60).tolist() + [lay.progress(p) for p in pts]:
+        p = lay.point_at(s)
+        assert _clearance(lay, p) > 0.0145 or name == "complex"
+
+
+def _clearance(lay, p):
+    best = np.inf
+    for w in lay.walls:
+        c, yaw = np.asarray(w.center), w.yaw
+        R = np.array([[np.cos(yaw), np.sin(yaw)], [-np.sin(yaw), np.cos(yaw)]])
+        local = np.abs(R @ (p - c)) - np.array([w.half_length, w.half_thickness])
+        best = min(best, float(np.linalg.norm(np.maximum(local, 0.0))))
+    return best
+
+
+def test_chamfer_keeps_ball_path_open():
+    lay = layout()
+    # A 20 mm ball centre fits in the turn: somewhere on the diagonal 5.9-15.4 mm from the
+    # centreline vertex towards the inner corner (calibration_notes 2b).
+    v = lay.centreline[1]
+    inward = np.array([1.0, -1.0]) / np.sqrt(2)
+    assert _clearance(lay, v + 0.010 * inward) > 0.02
+    # The square corner without chamfer is 35 mm away; the chamfer cuts it.
+    assert _clearance(lay, v - 0.02 * inward) == 0.0  # inside the chamfer wall
+
+
+def test_available_and_unknown():
+    assert {"shape_1", "shape_2", "shape_3", "complex"} <= set(available_layouts())
+    with pytest.raises(ValueError, match="unknown layout"):
+        load_layout("nope", 0.05, 0.01, 0.03)
