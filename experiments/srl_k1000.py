@@ -1,4 +1,5 @@
-"""SRL-K1000 (S25): Recovery RL with constant stiffness K = 1000 N/m (Kx = Ky = 1000, no projection).
+"""SRL-K1000 (S25): Recovery RL with constant stiffness K = 1000 N/m (Kx = Ky = 1000, no
+projection).
 
 The action stays 4-D (S14); the environment holds the stiffness. Variants: `:paper` (default),
 `:quick`, `:smoke` (variants.py).

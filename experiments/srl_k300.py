@@ -1,4 +1,5 @@
-"""SRL-K300 (S25): Recovery RL with constant stiffness K = 300 N/m (Kx = Ky = 300, no projection).
+"""SRL-K300 (S25): Recovery RL with constant stiffness K = 300 N/m (Kx = Ky = 300, no
+projection).
 
 The action stays 4-D (S14); the environment holds the stiffness. Variants: `:paper` (default),
 `:quick`, `:smoke` (variants.py).

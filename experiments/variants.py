@@ -17,8 +17,8 @@ DEFAULT_VARIANT = "paper"
 
 
 def _quick(config: ml_collections.ConfigDict) -> None:
-    """S26 scaled protocol: 4 experiments x 3 seeds in <= 2 h on a 2-core machine (2 trials at once)."""
-    # S26 lever "episodes": 1500 -> 250 (the learning curves of the paper flatten after a few hundred).
+    """S26 scaled protocol: 4 experiments x 3 seeds in <= 2 h on 2 cores (2 trials at once)."""
+    # S26 lever "episodes": 1500 -> 250 (the paper's curves flatten after a few hundred).
     config.protocol.episodes = 250
     # S26 lever "horizon": 500 -> 150 actions; shape-1 needs >= 24 actions (70 cm at <= 3 cm each).
     config.task.horizon = 150
@@ -28,8 +28,9 @@ def _quick(config: ml_collections.ConfigDict) -> None:
     config.agent.hidden = 64
     config.agent.risk_hidden = 64
     config.agent.recovery_hidden = 64
-    # Offline stage scaled with the rest (S21/S22 sizes): 40000 -> 10000 transitions (same six points,
-    # same split), 10000 -> 2000 pre-training updates. Collected once, shared by all 12 trials.
+    # Offline stage scaled with the rest (S21/S22 sizes): 40000 -> 10000 transitions (same six
+    # points, same split), 10000 -> 2000 pre-training updates. Collected once per collection
+    # config and shared by every seed.
     config.offline.transitions = 10_000
     config.offline.pretrain_updates = 2_000
     # Periodic deterministic evaluation every 25 episodes instead of 10 (fewer episodes in all).
@@ -54,8 +55,8 @@ def _smoke(config: ml_collections.ConfigDict) -> None:
     config.agent.batch_size = 8
     config.agent.warmup_steps = 10
     config.agent.replay_capacity = 10_000
-    # Every record kind is exercised: one periodic evaluation, a checkpoint per episode, per-step rows
-    # for every episode, a 2-episode final test and a few probe actions.
+    # Every record kind is exercised: one periodic evaluation, a checkpoint per episode, per-step
+    # rows for every episode, a 2-episode final test and a few probe actions.
     config.protocol.eval_every = 2
     config.protocol.eval_episodes = 1
     config.protocol.checkpoint_every = 1

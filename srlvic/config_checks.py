@@ -1,9 +1,10 @@
 """Validation of a resolved experiment config before anything runs (S38).
 
-Each rule names one field and what it allows; `validate(config)` raises `ConfigError` with a one-line
-message for the first bad value, e.g. `config.agent.eps_risk=1.5: must be in (0, 1)`. Fields without a
-rule of their own are still checked for being finite numbers. The allowed values live here and not in
-`experiments/` because they are facts about the code (what it can run), not choices of an experiment.
+Each rule names one field and what it allows; `validate(config)` raises `ConfigError` with a
+one-line message for the first bad value, e.g. `config.agent.eps_risk=1.5: must be in (0, 1)`.
+Fields without a rule of their own are still checked for being finite numbers. The allowed values
+live here and not in `experiments/`: they are facts about the code (what it can run), not choices
+of an experiment.
 """
 
 from __future__ import annotations
@@ -84,7 +85,8 @@ def boolean(v: Any) -> str | None:
 
 
 def one_of(*allowed: Any) -> Check:
-    return lambda v: None if v in allowed else "must be one of " + ", ".join(repr(a) for a in allowed)
+    text = "must be one of " + ", ".join(repr(a) for a in allowed)
+    return lambda v: None if v in allowed else text
 
 
 def number_tuple(n: int, check: Check) -> Check:
@@ -105,7 +107,9 @@ def layout_name(v: Any) -> str | None:
 
 def run_name(v: Any) -> str | None:
     ok = isinstance(v, str) and NAME_PATTERN.match(v) and ".." not in v
-    return None if ok else "must be a directory name of letters, digits and _ . + - (e.g. srl_vic-quick)"
+    if ok:
+        return None
+    return "must be a directory name of letters, digits and _ . + - (e.g. srl_vic-quick)"
 
 
 def non_empty_str(v: Any) -> str | None:
@@ -239,23 +243,27 @@ def _cross_checks(flat: dict[str, Any]) -> None:
     k_const = flat.get("task.constant_stiffness")
     if k_const and k_min is not None and k_max is not None and not k_min <= k_const <= k_max:
         _fail(
-            "task.constant_stiffness", k_const, f"must be 0 (variable) or in [{k_min:g}, {k_max:g}] (S25)"
+            "task.constant_stiffness", k_const,
+            f"must be 0 (variable) or in [{k_min:g}, {k_max:g}] (S25)",
         )
     period, dt = flat.get("task.action_period"), flat.get("task.physics_timestep")
     if period is not None and dt is not None:
         ratio = period / dt
         if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
-            _fail("task.action_period", period, f"must be an integer multiple of task.physics_timestep={dt!r}")
+            _fail("task.action_period", period,
+                  f"must be an integer multiple of task.physics_timestep={dt!r}")
     if flat.get("protocol.eval_every", 0) and flat.get("protocol.eval_every", 0) > flat.get(
         "protocol.episodes", math.inf
     ):
-        _fail("protocol.eval_every", flat["protocol.eval_every"], "must be 0 (never) or <= protocol.episodes")
+        _fail("protocol.eval_every", flat["protocol.eval_every"],
+              "must be 0 (never) or <= protocol.episodes")
     batch, capacity = flat.get("agent.batch_size"), flat.get("agent.replay_capacity")
     if batch is not None and capacity is not None and batch > capacity:
         _fail("agent.batch_size", batch, f"must be <= agent.replay_capacity={capacity!r}")
     transitions, points = flat.get("offline.transitions"), flat.get("offline.num_points")
     if transitions is not None and points is not None and transitions < points:
-        _fail("offline.transitions", transitions, f"must be >= offline.num_points={points!r} (S21 split)")
+        _fail("offline.transitions", transitions,
+              f"must be >= offline.num_points={points!r} (S21 split)")
 
 
 def validate(config: ml_collections.ConfigDict | Mapping[str, Any]) -> None:

@@ -2,8 +2,9 @@
 [--episodes=100] [--layout=NAME]`.
 
 Loads the trial's config from its config.json and its final checkpoint, and runs
-`srlvic.trainer.evaluate_policy` (deterministic, gate on). On the training layout the episodes are the
-same ones as the trainer's own final test (same episode seeds), so `evaluation.csv` is reproduced;
+`srlvic.trainer.evaluate_policy` (deterministic, gate on). On the training layout the episodes are
+the same ones as the trainer's own final test (same episode seeds), so `evaluation.csv` is
+reproduced;
 `--layout=NAME` tests generalisation on another layout and writes `evaluation_<NAME>.csv`.
 """
 
@@ -27,13 +28,17 @@ def load_trial(run: str):
 
     config = load_trial_config(run)
     if not os.path.exists(os.path.join(run, DONE_FILE)):
-        raise LaunchError(f"--run={run}: the trial has not finished (no {DONE_FILE}); relaunch it first")
+        raise LaunchError(
+            f"--run={run}: the trial has not finished (no {DONE_FILE}); relaunch it first"
+        )
     if not os.path.isfile(os.path.join(run, trainer.CHECKPOINT)):
         raise LaunchError(f"--run={run}: no final checkpoint {trainer.CHECKPOINT}")
     return config, trainer.load_trained_agents(config, run)
 
 
-def evaluate_run(run: str, episodes: int, layout: str | None = None) -> tuple[str, list[dict[str, Any]]]:
+def evaluate_run(
+    run: str, episodes: int, layout: str | None = None
+) -> tuple[str, list[dict[str, Any]]]:
     """Runs the test and writes evaluation.csv / evaluation_<layout>.csv; returns (path, rows)."""
     from srlvic import trainer
 

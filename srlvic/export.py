@@ -1,4 +1,5 @@
-"""Export of the trained task policy (deployment): `python -m srlvic.export --run=TRIAL_DIR --out=FILE`.
+"""Export of the trained task policy for deployment:
+`python -m srlvic.export --run=TRIAL_DIR --out=FILE`.
 
 Writes a TorchScript module FILE whose `forward(obs)` maps RAW observations (B, 9) or (9,) -- the
 environment's units, the scaling of S19 happens inside -- to the deterministic action (tanh of the
@@ -77,14 +78,16 @@ def contract(config) -> dict[str, Any]:
                 "dP": "dP = a * dp_max",
                 "k_min": t.k_min, "k_max": t.k_max, "dp_max": t.dp_max,
                 "constant_stiffness": t.constant_stiffness,
-                "constant_stiffness_rule": "if > 0: Kx = Ky = constant_stiffness, no projection (S25)",
+                "constant_stiffness_rule":
+                    "if > 0: Kx = Ky = constant_stiffness, no projection (S25)",
             },
             "units": ["N/m", "N/m", "m", "m"],
             "frame": "maze frame; dP moves the impedance target x_d = x + [dPx, dPy, 0] (S13)",
             "execution": "one action per action_period s; the controller projects K along dP (S12)",
             "action_period_s": t.action_period,
         },
-        "not_included": "the safety gate (Q_risk + recovery policy, S18) is not part of this module",
+        "not_included":
+            "the safety gate (Q_risk + recovery policy, S18) is not part of this module",
     }
 
 

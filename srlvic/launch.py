@@ -5,9 +5,9 @@
     python -m srlvic.launch ... --seeds=0-2 --launcher=slurm --slurm_partition=P --slurm_time_min=T
 
 One trial = one seed of one experiment in `DIR/<config.name>/seed_<n>/`, run by
-`srlvic.trainer.run_trial`. A batch of seeds runs in a local process pool (spawn, one torch thread per
-worker) or through submitit (Slurm, or `submitit_local` for tests). Every value is validated before
-anything is created; a bad one exits with status 2 and one line on stderr naming the field.
+`srlvic.trainer.run_trial`. A batch of seeds runs in a local process pool (spawn, one torch thread
+per worker) or through submitit (Slurm, or `submitit_local` for tests). Every value is validated
+before anything is created; a bad one exits with status 2 and one line on stderr naming the field.
 Relaunching is safe: finished trials (DONE marker) are skipped, interrupted ones resume, and a trial
 directory whose config hash differs is refused.
 """
@@ -29,7 +29,9 @@ from srlvic import config_checks
 
 CONFIG_FILE = "config.json"
 DONE_FILE = "DONE"
-VERSION_PACKAGES = ("torch", "mujoco", "dm_control", "numpy", "ml_collections", "absl-py", "submitit")
+VERSION_PACKAGES = (
+    "torch", "mujoco", "dm_control", "numpy", "ml_collections", "absl-py", "submitit",
+)
 LAUNCHERS = ("local", "slurm", "submitit_local")
 
 
@@ -52,7 +54,7 @@ def config_dict(config: ml_collections.ConfigDict) -> dict[str, Any]:
 
 
 def config_hash(config: ml_collections.ConfigDict | Mapping[str, Any]) -> str:
-    """sha256 of the canonical JSON of the whole resolved config, seed included (a trial's identity)."""
+    """sha256 of the canonical JSON of the whole resolved config, seed included (trial identity)."""
     d = config_dict(config) if isinstance(config, ml_collections.ConfigDict) else _canonical(config)
     text = json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
@@ -139,7 +141,7 @@ def load_trial_config(run: str) -> ml_collections.ConfigDict:
 
 
 def _tuples(value: Any) -> Any:
-    """JSON lists back to the tuples the config declares (ml-collections overrides expect tuples)."""
+    """JSON lists back to the tuples the config declares (ml-collections overrides want tuples)."""
     if isinstance(value, dict):
         return {k: _tuples(v) for k, v in value.items()}
     if isinstance(value, list):
@@ -157,7 +159,9 @@ def trial_state(path: str, config: ml_collections.ConfigDict) -> str:
             with open(record_path) as f:
                 stored = json.load(f).get("config_hash")
         except (OSError, ValueError) as e:
-            raise LaunchError(f"{record_path}: unreadable ({e}); move the trial directory away") from e
+            raise LaunchError(
+                f"{record_path}: unreadable ({e}); move the trial directory away"
+            ) from e
         expected = config_hash(config)
         if stored != expected:
             raise LaunchError(
@@ -186,7 +190,9 @@ def parse_seeds(text: str) -> list[int]:
     except ValueError:
         raise LaunchError(f"--seeds={text!r}: must be seeds like 0,1,2 or 0-2") from None
     if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds) or not seeds:
-        raise LaunchError(f"--seeds={text!r}: must be distinct non-negative integers like 0,1,2 or 0-2")
+        raise LaunchError(
+            f"--seeds={text!r}: must be distinct non-negative integers like 0,1,2 or 0-2"
+        )
     return seeds
 
 
@@ -225,9 +231,9 @@ def run_one(
     progress: Callable[[Mapping[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Runs (or resumes) one trial; importable, so pool and submitit workers can call it."""
-    from srlvic import trainer
-
     import logging
+
+    from srlvic import trainer
 
     config = ml_collections.ConfigDict(_tuples(config_data))
     prepare_trial(config, path)
@@ -257,11 +263,13 @@ def ensure_offline_dataset(config: ml_collections.ConfigDict, path: str) -> None
 
     from srlvic import offline, trainer
 
-    dataset_dir = trainer._dataset_dir(config, Path(path))
+    resolve = getattr(trainer, "dataset_dir", None) or trainer._dataset_dir
+    dataset_dir = resolve(config, Path(path))
     npz, sidecar = offline.dataset_paths(dataset_dir, offline.collection_hash(config))
     if npz.exists() and sidecar.exists():
         return
-    print(f"[{config.name}] collecting the offline dataset once for the batch: {npz}", file=sys.stderr)
+    print(f"[{config.name}] collecting the offline dataset once for the batch: {npz}",
+          file=sys.stderr)
     offline.load_or_collect(config, dataset_dir, lambda seed: trainer.make_env(config, seed))
 
 
@@ -378,12 +386,16 @@ def run_submitit(
     partition: str | None,
     time_min: int,
     cpus: int,
-) -> dict[int, dict[str, Any] | BaseException]:
-    """Slurm (or submitit's local executor) jobs, one per trial; prints one line per finished trial."""
+    wait: bool = True,
+) -> dict[int, dict[str, Any] | BaseException] | None:
+    """Slurm (or submitit's local executor) jobs, one per trial; one line per finished trial."""
     import submitit
 
-    executor = submitit.AutoExecutor(folder=folder, cluster="local" if launcher == "submitit_local" else "slurm")
-    params: dict[str, Any] = {"timeout_min": time_min, "cpus_per_task": cpus, "name": trials[0][0].name}
+    cluster = "local" if launcher == "submitit_local" else "slurm"
+    executor = submitit.AutoExecutor(folder=folder, cluster=cluster)
+    params: dict[str, Any] = {
+        "timeout_min": time_min, "cpus_per_task": cpus, "name": trials[0][0].name,
+    }
     if launcher == "slurm" and partition:
         params["slurm_partition"] = partition
     executor.update_parameters(**params)
@@ -393,6 +405,10 @@ def run_submitit(
             jobs[cfg.seed] = executor.submit(_submitit_task, config_dict(cfg), path)
     for seed, job in jobs.items():
         print(f"[{trials[0][0].name}] seed {seed}: submitted job {job.job_id}", file=sys.stderr)
+    if not wait:
+        print(f"[{trials[0][0].name}] job logs in {folder}; relaunch the same command to "
+              "resume or skip", file=sys.stderr)
+        return None
     results: dict[int, dict[str, Any] | BaseException] = {}
     for seed, job in jobs.items():
         try:
@@ -420,8 +436,10 @@ def _define_flags() -> None:
         "config", None, "Experiment file, optionally with a variant: experiments/srl_vic.py:quick.",
         lock_config=True,
     )
-    flags.DEFINE_string("workdir", None, "Root of the run directories (DIR/<config.name>/seed_<n>/).")
-    flags.DEFINE_string("seeds", None, "Seeds to run as a batch: 0,1,2 or 0-2 (default: config.seed).")
+    flags.DEFINE_string("workdir", None,
+                        "Root of the run directories (DIR/<config.name>/seed_<n>/).")
+    flags.DEFINE_string("seeds", None,
+                        "Seeds to run as a batch: 0,1,2 or 0-2 (default: config.seed).")
     flags.DEFINE_enum("launcher", "local", LAUNCHERS,
                       "local: in-process / local process pool; slurm: submitit on Slurm; "
                       "submitit_local: submitit's local executor (for tests).")
@@ -429,6 +447,9 @@ def _define_flags() -> None:
     flags.DEFINE_string("slurm_partition", None, "Slurm partition.")
     flags.DEFINE_integer("slurm_time_min", 24 * 60, "Slurm time limit per trial, minutes.")
     flags.DEFINE_integer("slurm_cpus", 2, "CPUs per Slurm task.")
+    flags.DEFINE_boolean("slurm_wait", False,
+                         "With --launcher=slurm: wait for the jobs and report each (default: "
+                         "submit and exit).")
     flags.DEFINE_boolean("progress", True, "Show tqdm progress bars.")
 
 
@@ -507,7 +528,7 @@ def _resolve(argv: Sequence[str]):
         raise LaunchError(f"--config: {_last_line(str(e))}") from None
     if config is None:
         raise LaunchError("--config: required (e.g. --config=experiments/srl_vic.py:quick)")
-    if not isinstance(config, ml_collections.ConfigDict):  # config_flags' stand-in for a failed load
+    if not isinstance(config, ml_collections.ConfigDict):  # config_flags' stand-in: a failed load
         try:
             config.to_dict()
         except Exception as e:
@@ -547,7 +568,8 @@ def main(argv: Sequence[str]) -> None:
     to_run = []
     for cfg, path, state in trials:
         if state == "done":
-            print(f"[{cfg.name}] seed {cfg.seed}: finished already ({path}), skipped", file=sys.stderr)
+            print(f"[{cfg.name}] seed {cfg.seed}: finished already ({path}), skipped",
+                  file=sys.stderr)
         else:
             if state == "resume":
                 print(f"[{cfg.name}] seed {cfg.seed}: resuming {path}", file=sys.stderr)
@@ -567,10 +589,15 @@ def main(argv: Sequence[str]) -> None:
             ensure_offline_dataset(*to_run[0])
         folder = os.path.join(FLAGS.workdir, "submitit", config.name)
         results = run_submitit(to_run, FLAGS.launcher, folder, FLAGS.slurm_partition,
-                               FLAGS.slurm_time_min, FLAGS.slurm_cpus)
+                               FLAGS.slurm_time_min, FLAGS.slurm_cpus,
+                               wait=FLAGS.launcher == "submitit_local" or FLAGS.slurm_wait)
+        if results is None:
+            return
     failed = [seed for seed, r in results.items() if isinstance(r, BaseException)]
-    for cfg, _ in to_run:
-        print(f"[{cfg.name}] seed {cfg.seed}: {_summary_line(results[cfg.seed])}", file=sys.stderr)
+    if FLAGS.launcher == "local":  # run_submitit reports each job as it finishes
+        for cfg, _ in to_run:
+            print(f"[{cfg.name}] seed {cfg.seed}: {_summary_line(results[cfg.seed])}",
+                  file=sys.stderr)
     print(f"[{config.name}] {len(to_run)} trial(s) in {time.time() - start:.1f} s", file=sys.stderr)
     if failed:
         sys.exit(1)

@@ -1,10 +1,10 @@
 """Safety-critic probe (S30, paper Fig. 9): `python -m srlvic.probe --run=TRIAL_DIR`.
 
-`protocol.probe_actions` single random actions, each from a reset to a random start point (one of the
-layout's offline points plus uniform `protocol.probe_noise`), with a random direction, move size and
-stiffness (the scripted move of S21). For each: the trained critic's risk of that action on the start
-observation's wrench (max over the twin heads, as the gate judges it) and what the action then did
-(|F| at the end of the action, violation). Writes probe.csv:
+`protocol.probe_actions` single random actions, each from a reset to a random start point (one of
+the layout's offline points plus uniform `protocol.probe_noise`), with a random direction, move size
+and stiffness (the scripted move of S21). For each: the trained critic's risk of that action on the
+start observation's wrench (max over the twin heads, as the gate judges it) and what the action then
+did (|F| at the end of the action, violation). Writes probe.csv:
 probe, start_x, start_y, kx, ky, dpx, dpy, k_norm, dp_norm, risk, force_norm, violation
 (m, N/m, N; kx, ky are the commanded stiffness before the projection of S12).
 """
@@ -40,7 +40,9 @@ def physical_action(task_cfg, action: np.ndarray) -> np.ndarray:
     return np.array([kx, ky, dpx, dpy])
 
 
-def probe_rows(config, safety_critic, env, n: int, rng: np.random.Generator) -> list[dict[str, Any]]:
+def probe_rows(
+    config, safety_critic, env, n: int, rng: np.random.Generator
+) -> list[dict[str, Any]]:
     import torch
 
     from srlvic.obs import ObsScaler
@@ -57,7 +59,8 @@ def probe_rows(config, safety_critic, env, n: int, rng: np.random.Generator) -> 
         action = random_move(rng)
         with torch.inference_mode():
             w = torch.as_tensor(ObsScaler.wrench(scaler(obs)), dtype=torch.float32)[None]
-            risk = float(safety_critic.risk(w, torch.as_tensor(action, dtype=torch.float32)[None])[0])
+            a = torch.as_tensor(action, dtype=torch.float32)[None]
+            risk = float(safety_critic.risk(w, a)[0])
         _, _, _, _, info = env.step(action)
         kx, ky, dpx, dpy = physical_action(config.task, action)
         rows.append({
@@ -78,7 +81,8 @@ def probe_run(run: str, n: int | None = None) -> tuple[str, list[dict[str, Any]]
     config, agents = load_trial(run)
     if agents.safety_critic is None:
         raise LaunchError(
-            f"--run={run}: config.agent.algorithm={config.agent.algorithm!r} has no safety critic to probe"
+            f"--run={run}: config.agent.algorithm={config.agent.algorithm!r} "
+            "has no safety critic to probe"
         )
     seed = int(config.seed)
     env = trainer.make_env(config, trainer.derived_seed(seed, _PROBE))
@@ -94,7 +98,9 @@ def _define_flags() -> None:
     from absl import flags
 
     flags.DEFINE_string("run", None, "Trial directory (DIR/<config.name>/seed_<n>/).")
-    flags.DEFINE_integer("actions", None, "Probe actions (default: the trial's protocol.probe_actions).")
+    flags.DEFINE_integer(
+        "actions", None, "Probe actions (default: the trial's protocol.probe_actions)."
+    )
 
 
 def main(argv: Sequence[str]) -> None:

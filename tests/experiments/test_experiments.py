@@ -103,7 +103,8 @@ K300_FEW_VIOLATIONS = pytest.mark.xfail(
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "stem", [pytest.param(s, marks=K300_FEW_VIOLATIONS) if s == "srl_k300" else s for s in EXPERIMENTS]
+    "stem",
+    [pytest.param(s, marks=K300_FEW_VIOLATIONS) if s == "srl_k300" else s for s in EXPERIMENTS],
 )
 def test_smoke_variant_runs_end_to_end(stem, workdir, dataset_dir):
     file = os.path.join(ROOT, "experiments", f"{stem}.py")

@@ -20,7 +20,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 SMOKE = os.path.join(ROOT, "experiments", "srl_vic.py") + ":smoke"
 
 
-# ----------------------------------------------------------------------------- no environment needed
+# ------------------------------------------------------------------------ no environment needed
 @pytest.mark.parametrize(
     "text,seeds", [("0", [0]), ("0,1,2", [0, 1, 2]), ("0-2", [0, 1, 2]), ("3-4,7", [3, 4, 7])]
 )
@@ -168,5 +168,6 @@ def test_interrupted_trial_resumes_to_the_same_records(tmp_path, pool_batch, dat
     assert "resuming" in result.stderr
     reference = pool_batch / "srl_vic-smoke" / "seed_0"
     for name in ("episodes.csv", "evaluation.csv"):
-        assert _without_wall_time(_rows(trial / name)) == _without_wall_time(_rows(reference / name))
+        resumed, uninterrupted = _rows(trial / name), _rows(reference / name)
+        assert _without_wall_time(resumed) == _without_wall_time(uninterrupted), name
     assert (trial / "steps.csv").read_text() == (reference / "steps.csv").read_text()

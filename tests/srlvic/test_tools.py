@@ -48,7 +48,7 @@ def _close(a: list[dict[str, str]], b: list[dict[str, str]]) -> None:
     """Same episodes; floats to 1e-9 relative (a fresh env vs the trainer's reused eval env can
     differ in the last bits, e.g. MuJoCo's warm start carried across episodes)."""
     assert len(a) == len(b)
-    for ra, rb in zip(a, b):
+    for ra, rb in zip(a, b, strict=True):
         assert ra.keys() == rb.keys()
         for k in ra:
             if "." in ra[k] or "e" in ra[k]:
