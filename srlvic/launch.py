@@ -157,8 +157,11 @@ def trial_state(path: str, config: ml_collections.ConfigDict) -> str:
     if os.path.isfile(record_path):
         try:
             with open(record_path) as f:
-                stored = json.load(f).get("config_hash")
-        except (OSError, ValueError) as e:
+                record = json.load(f)
+            # A record without a hash (written by run_trial itself, without the launcher): hash
+            # its config the same way.
+            stored = record.get("config_hash") or config_hash(_tuples(record["config"]))
+        except (OSError, ValueError, KeyError, TypeError) as e:
             raise LaunchError(
                 f"{record_path}: unreadable ({e}); move the trial directory away"
             ) from e

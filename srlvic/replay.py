@@ -182,20 +182,25 @@ class ConstraintBuffer(_Ring):
         return n_pos, batch_size - n_pos
 
     def can_sample(self, batch_size: int) -> bool:
-        if self.pos_fraction <= 0:
-            return self.size >= batch_size
-        n_pos, n_safe = self._split(batch_size)
-        return self._count[0] >= n_pos and self._count[1] >= n_safe
+        return self.size >= batch_size
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        """A batch with exactly int(batch_size * pos_fraction) violating transitions (S16).
+
+        Drawn without replacement when each set is large enough (Recovery RL's sampling). Where
+        the stored violations are fewer than the share (e.g. the K = 300 offline data, which the
+        S6 calibration makes nearly violation-free), they are drawn WITH replacement instead of
+        refusing to train, as Recovery RL would; with no violation at all (or no safe transition)
+        the batch is uniform. A deliberate, documented difference (docs/decisions.md).
+        """
         if not self.can_sample(batch_size):
             raise ValueError(
-                f"cannot draw a batch of {batch_size} at pos_fraction {self.pos_fraction}: "
-                f"{self._count[0]} violating and {self._count[1]} safe transitions stored"
+                f"cannot draw a batch of {batch_size}: only {self.size} transitions stored"
             )
-        if self.pos_fraction <= 0:
+        n_viol, n_ok = self._count
+        if self.pos_fraction <= 0 or n_viol == 0 or n_ok == 0:
             return self._batch(rng.choice(self.size, size=batch_size, replace=False))
         n_pos, n_safe = self._split(batch_size)
-        pos = self._members[0, rng.choice(self._count[0], size=n_pos, replace=False)]
-        safe = self._members[1, rng.choice(self._count[1], size=n_safe, replace=False)]
+        pos = self._members[0, rng.choice(n_viol, size=n_pos, replace=n_viol < n_pos)]
+        safe = self._members[1, rng.choice(n_ok, size=n_safe, replace=n_ok < n_safe)]
         return self._batch(np.concatenate([pos, safe]))

@@ -327,9 +327,8 @@ def _offline_stage(config, trial_dir: Path, state: TrainState) -> None:
     if int(config.offline.pretrain_updates) > 0:
         if not state.constraint_buffer.can_sample(int(a.batch_size)):
             raise ValueError(
-                f"offline dataset has {meta['violations']} violations in {meta['transitions']} "
-                f"transitions: too few for batches of {a.batch_size} with pos_fraction "
-                f"{a.pos_fraction}; raise offline.transitions"
+                f"offline dataset has {meta['transitions']} transitions: too few for batches of "
+                f"{a.batch_size}; raise offline.transitions"
             )
         pre_rows = offline.pretrain(
             state.agents, state.constraint_buffer, int(config.offline.pretrain_updates),

@@ -92,20 +92,8 @@ def dataset_dir(tmp_path_factory):
     return tmp_path_factory.getbasetemp() / "datasets"
 
 
-# SRL-K300's scripted data has very few violations (S6: a push at K = 300 must not violate; ~1 in
-# 2000 here), and the constraint buffer draws its pos_fraction share of each batch WITHOUT
-# replacement, so pre-training refuses to start. Recovery RL draws with replacement. Not strict:
-# once the buffer (learners) or the trainer handles it, this passes.
-K300_FEW_VIOLATIONS = pytest.mark.xfail(
-    strict=False, reason="constraint buffer needs >= pos_fraction*batch violations (K300 has ~1)"
-)
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "stem",
-    [pytest.param(s, marks=K300_FEW_VIOLATIONS) if s == "srl_k300" else s for s in EXPERIMENTS],
-)
+@pytest.mark.parametrize("stem", EXPERIMENTS)
 def test_smoke_variant_runs_end_to_end(stem, workdir, dataset_dir):
     file = os.path.join(ROOT, "experiments", f"{stem}.py")
     cmd = [sys.executable, "-m", "srlvic.launch", f"--config={file}:smoke", f"--workdir={workdir}",

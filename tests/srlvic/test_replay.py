@@ -38,12 +38,28 @@ def test_constraint_batch_has_exact_violating_fraction_without_replacement():
         assert np.all((_ids(b)[b["cost"].numpy() > 0] % 10) == 0)
 
 
-def test_constraint_can_sample_and_error():
+def test_constraint_oversamples_scarce_violations_and_errors_when_too_small():
     buf = ConstraintBuffer(1000, 9, 4, pos_fraction=0.3)
-    _fill(buf, 500, cost_every=10)  # 50 violations < 76
-    assert not buf.can_sample(256) and buf.can_sample(100)
-    with pytest.raises(ValueError, match="violating"):
-        buf.sample(256, np.random.default_rng(0))
+    _fill(buf, 500, cost_every=10)  # 50 violations < 76 needed: drawn with replacement
+    assert buf.can_sample(256) and not buf.can_sample(501)
+    b = buf.sample(256, np.random.default_rng(0))
+    assert int(b["cost"].sum()) == 76
+    pos_ids = _ids(b)[b["cost"].numpy() > 0]
+    assert len(set(pos_ids)) < 76 and np.all(pos_ids % 10 == 0)
+    with pytest.raises(ValueError, match="only 500"):
+        buf.sample(501, np.random.default_rng(0))
+
+
+def test_constraint_without_violations_samples_uniformly():
+    buf = ConstraintBuffer(1000, 9, 4, pos_fraction=0.3)
+    _fill(buf, 300, cost_every=10_000)  # id 0 is the only violation
+    buf2 = ConstraintBuffer(1000, 9, 4, pos_fraction=0.3)
+    _fill(buf2, 300, cost_every=10_000, start=1)  # no violation at all
+    assert buf2.num_violations == 0
+    b = buf2.sample(256, np.random.default_rng(0))
+    assert int(b["cost"].sum()) == 0 and len(set(_ids(b))) == 256
+    b1 = buf.sample(256, np.random.default_rng(0))
+    assert int(b1["cost"].sum()) == 76 and set(_ids(b1)[b1["cost"].numpy() > 0]) == {0}
 
 
 def test_overwrite_keeps_violation_index_consistent():
