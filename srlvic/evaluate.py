@@ -47,7 +47,7 @@ def evaluate_run(
     if layout and layout != config.task.layout:
         config.task.layout = layout
         name = f"evaluation_{layout}.csv"
-    env = trainer.make_env(config, trainer.derived_seed(int(config.seed), trainer._EVAL_ENV))
+    env = trainer.make_env(config, trainer.eval_env_seed(int(config.seed)))
     rows = trainer.evaluate_policy(config, agents, env, episodes,
                                    seed_base=FINAL_TEST_SEED_BASE)
     path = os.path.join(run, name)

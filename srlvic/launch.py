@@ -266,7 +266,7 @@ def ensure_offline_dataset(config: ml_collections.ConfigDict, path: str) -> None
 
     from srlvic import offline, trainer
 
-    resolve = getattr(trainer, "dataset_dir", None) or trainer._dataset_dir
+    resolve = trainer.dataset_dir
     dataset_dir = resolve(config, Path(path))
     npz, sidecar = offline.dataset_paths(dataset_dir, offline.collection_hash(config))
     if npz.exists() and sidecar.exists():

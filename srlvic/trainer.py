@@ -76,18 +76,7 @@ def make_env(config, seed: int):
 
 def _reseed_env(env, seed: int) -> None:
     """Makes the next reset's start noise a function of `seed` alone (resume = exact replay)."""
-    if hasattr(env, "seed"):
-        env.seed(seed)
-        return
-    # MazeEnv without seed(): reseed in place the composer RandomState every task hook draws
-    # from, and the observation-noise RNG (S33), the same way MazeEnv.__init__ seeds them.
-    composer_env = getattr(env, "composer_env", None)
-    if composer_env is None:
-        raise TypeError(f"{type(env).__name__} offers neither seed(s) nor composer_env")
-    composer_env.random_state.seed(seed)
-    noise_rng = getattr(env, "_noise_rng", None)
-    if noise_rng is not None:
-        noise_rng.seed(seed + 7919)
+    env.seed(seed)
 
 
 # -- state ----------------------------------------------------------------------------------------
@@ -284,9 +273,6 @@ def dataset_dir(config, trial_dir: str | os.PathLike) -> Path:
     """offline.dataset_dir; relative = under the workdir (trial_dir is WORKDIR/name/seed_n)."""
     d = Path(os.path.expanduser(str(config.offline.dataset_dir)))
     return d if d.is_absolute() else Path(trial_dir).parent.parent / d
-
-
-_dataset_dir = dataset_dir  # old name, used by srlvic.launch
 
 
 def _setup_logging(trial_dir: Path) -> logging.Handler:

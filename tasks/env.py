@@ -65,6 +65,12 @@ class MazeEnv:
         self._steps = 0
         self._done = True
 
+    def seed(self, seed: int) -> None:
+        """Reseeds every RNG of the environment, as the constructor does: the next reset's start
+        noise (and all later draws) then depend on `seed` alone (resume = exact replay)."""
+        self._env.random_state.seed(seed)
+        self._noise_rng.seed(seed + 7919)
+
     @property
     def physics(self):
         return self._env.physics
