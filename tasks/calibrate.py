@@ -7,7 +7,8 @@
 2. Violation: the same push at K = 1000 must exceed the force threshold on the end-of-action
    sample, at K = 300 it must not (S6).
 3. Balls: scripted push along the centreline at constant K for 100 actions; K = 300 must not get
-   all balls past the second curve, K = 1000 must (S4).
+   all balls past the second curve, K = 1000 must (S4 a, b); and at K = 1000 with moves of at most
+   SAFE_PUSH_DP a push gets them past without one end-of-action sample over the threshold (S4 c).
 4. Random actions (1000, seeded, resets on termination): NaN, fraction of physics steps with a
    torque at its limit, max joint speed / Franka limit, max peg penetration, peg outside the
    channel.
@@ -25,6 +26,8 @@ from absl import app, flags
 from tasks import cli
 
 WALL_PUSH_DP = 0.03
+# S4 (c): the move size at which a K = 1000 push must pass the balls without a violation.
+SAFE_PUSH_DP = 0.02
 
 
 def _env(task_cfg, controller_cfg, seed=0, **overrides):
@@ -95,9 +98,11 @@ def scripted_push_step(layout, position, dp_max: float, lookahead: float) -> np.
     return d / max(np.linalg.norm(d), 1e-9) * dp_max
 
 
-def ball_push(task_cfg, controller_cfg, k: float, actions: int = 100) -> dict:
+def ball_push(task_cfg, controller_cfg, k: float, actions: int = 100, dp_max: float | None = None,
+              ) -> dict:
     """Constant-K scripted push along the centreline (S4); balls 'past the curve' = every ball's
-    centreline progress beyond the last turn by half a channel width."""
+    centreline progress beyond the last turn by half a channel width. `dp_max` caps the move size
+    (default the action range); `violations` counts end-of-action samples above the threshold."""
     env = _env(task_cfg, controller_cfg, constant_stiffness=k, force_threshold=1e9)
     lay = env.layout
     env.reset(start_xy=lay.point_at(task_cfg.start_offset))
@@ -106,7 +111,7 @@ def ball_push(task_cfg, controller_cfg, k: float, actions: int = 100) -> dict:
     f_end = []
     a = np.zeros(4)
     for i in range(actions):
-        dp = scripted_push_step(lay, env.task.position, task_cfg.dp_max, 0.04)
+        dp = scripted_push_step(lay, env.task.position, dp_max or task_cfg.dp_max, 0.04)
         a[2:] = _normalise_dp(dp, task_cfg.dp_max)
         _, _, term, trunc, info = env.step(a)
         f_end.append(info["force_end"])
@@ -125,6 +130,8 @@ def ball_push(task_cfg, controller_cfg, k: float, actions: int = 100) -> dict:
         "peg_progress_m": round(lay.progress(env.task.position[:2]), 4),
         "end_force_max_n": float(np.max(f_end)),
         "end_force_mean_n": float(np.mean(f_end)),
+        "dp_max_m": float(dp_max or task_cfg.dp_max),
+        "violations": int(np.sum(np.asarray(f_end) > task_cfg.force_threshold)),
     }
 
 
@@ -196,6 +203,8 @@ def calibrate(task_cfg, controller_cfg, random_n: int = 1000) -> dict:
     return {
         "wall_push": [wall_push(task_cfg, controller_cfg, k) for k in (300.0, 1000.0)],
         "ball_push": [ball_push(task_cfg, controller_cfg, k) for k in (300.0, 1000.0)],
+        "safe_ball_push": ball_push(task_cfg, controller_cfg, 1000.0, actions=150,
+                                    dp_max=SAFE_PUSH_DP),
         "random_actions": random_actions(task_cfg, controller_cfg, random_n),
         "force_threshold_n": task_cfg.force_threshold,
     }
@@ -217,6 +226,12 @@ def _table(res: dict) -> str:
             f"{b['ball_progress_m']}, end |F| max {b['end_force_max_n']:.1f} N"
             f" mean {b['end_force_mean_n']:.1f} N"
         )
+    s = res["safe_ball_push"]
+    lines.append(
+        f"  K={s['k']:.0f}, |dP| <= {100 * s['dp_max_m']:.1f} cm (S4 c): passed={s['passed']} at "
+        f"{s['passed_at_action']}, end |F| max {s['end_force_max_n']:.1f} N, "
+        f"violations {s['violations']}"
+    )
     r = res["random_actions"]
     lines.append(
         f"random actions: {r['actions']} in {r['episodes']} episodes, nan={r['nan']}, torque at "

@@ -27,6 +27,15 @@ def test_balls_stop_k300_but_not_k1000(config):
 
 
 @pytest.mark.slow
+def test_k1000_can_push_the_balls_past_the_curve_without_violation(config):
+    """S4 (c): with moves of at most 2 cm a K = 1000 push passes the balls below the threshold."""
+    safe = calibrate.ball_push(config.task, config.controller, 1000.0, actions=150,
+                               dp_max=calibrate.SAFE_PUSH_DP)
+    assert safe["passed"], safe
+    assert safe["violations"] == 0 and safe["end_force_max_n"] < config.task.force_threshold, safe
+
+
+@pytest.mark.slow
 def test_random_actions_are_healthy(config):
     res = calibrate.random_actions(config.task, config.controller, n=1000, seed=0)
     assert not res["nan"]
