@@ -195,7 +195,8 @@ def _config_row(trial: Trial, label: str, episodes: pd.DataFrame) -> dict[str, A
     variant = trial.meta.get("variant") or config_value(cfg, "variant")
     if variant is None and "-" in str(name):
         variant = str(name).rsplit("-", 1)[1]  # S36: name = '<file stem>-<variant>'
-    last_wall = float(episodes["wall_time_s"].iloc[-1]) if "wall_time_s" in episodes and len(
+    # episodes.csv holds each episode's own wall time (S27), so an unfinished run's is their sum.
+    summed_wall = float(episodes["wall_time_s"].sum()) if "wall_time_s" in episodes and len(
         episodes) else float("nan")
     done_wall = (trial.done or {}).get("wall_time_s")
     return {
@@ -212,8 +213,8 @@ def _config_row(trial: Trial, label: str, episodes: pd.DataFrame) -> dict[str, A
         "hidden": config_value(cfg, "agent.hidden"),
         "episodes_recorded": int(len(episodes)),
         "done": trial.done is not None,
-        # S32: the DONE summary's wall time, else the last episode row's.
-        "wall_time_s": float(done_wall) if done_wall is not None else last_wall,
+        # S32: the DONE summary's wall time, else the sum of the episode rows' wall times.
+        "wall_time_s": float(done_wall) if done_wall is not None else summed_wall,
     }
 
 

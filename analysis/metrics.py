@@ -159,7 +159,8 @@ def last_eval_table(evals: pd.DataFrame) -> pd.DataFrame:
 def training_time_table(configs: pd.DataFrame) -> pd.DataFrame:
     """Wall time per run in hours (S32): mean and std (ddof=1; NaN for one seed) over seeds.
 
-    A run's wall time is the DONE summary's `wall_time_s`, else the last episode row's
+    A run's wall time is the DONE summary's `wall_time_s`, else the sum of its episode rows'
+    per-episode wall times
     (already resolved per trial by `analysis.load`); `n_done` counts finished seeds.
     """
     cols = ["label", "n_seeds", "n_done", "hours_mean", "hours_std"]

@@ -40,7 +40,7 @@ def episodes_frame(success: list[int], violation: list[int], returns: list[float
         "recovery_steps": recovery_steps if recovery_steps is not None else [0] * n,
         "progress_m": 0.1,
         "sim_time_s": 1.0,
-        "wall_time_s": wall_step_s * np.arange(1, n + 1),
+        "wall_time_s": wall_step_s,  # each episode's own wall time (S27)
     })[EPISODE_COLUMNS]
 
 

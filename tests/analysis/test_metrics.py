@@ -75,7 +75,7 @@ def test_final_test_table(tmp_path):
 
 def test_training_time_table(runs):
     row = metrics.training_time_table(runs.configs).iloc[0]
-    # Seed 0 from DONE (7200 s = 2 h), seed 1 from its last episode row (4 x 900 s = 1 h).
+    # Seed 0 from DONE (7200 s = 2 h), seed 1 from the sum of its episode rows (4 x 900 s = 1 h).
     assert (row["n_seeds"], row["n_done"]) == (2, 1)
     assert row["hours_mean"] == pytest.approx(1.5)
     assert row["hours_std"] == pytest.approx(math.sqrt(0.5))
