@@ -1,9 +1,10 @@
 """The one home of every default (SPEC S35).
 
-Every number the paper gives, and every choice taken where it is silent, lives here once, with the SPEC
-ID it implements. Experiment files (`srl_vic.py`, ...) import `get_config()` and override what makes
-them differ; tools that run before an experiment is chosen (`tasks.calibrate`, `tasks.export_xml`) load
-this file directly. Units are SI (m, N, N/m, s) unless a name says otherwise.
+Every number the paper gives, and every choice taken where it is silent, lives here once, with the
+SPEC ID it implements. Experiment files (`srl_vic.py`, ...) import `get_config()` and override
+what makes them differ; tools that run before an experiment is chosen (`tasks.calibrate`,
+`tasks.export_xml`) load this file directly. Units are SI (m, N, N/m, s) unless a name says
+otherwise.
 """
 
 from __future__ import annotations
@@ -22,9 +23,11 @@ def task_config() -> ml_collections.ConfigDict:
     t.wall_thickness = 0.01
     # S3: outer-corner chamfer of each turn ("curves"; calibration_notes 2b: a square corner jams).
     t.corner_chamfer = 0.03
-    # S3: maze frame origin (entrance centre) in the robot base frame; the maze lies 0.35-0.70 m ahead.
+    # S3: maze frame origin (entrance centre) in the robot base frame; the maze lies 0.35-0.70 m
+    # ahead.
     t.maze_origin = (0.40, -0.10, 0.0)
-    # S3: maze floor (table top) height above the robot base, and the peg tip's working height above it.
+    # S3: maze floor (table top) height above the robot base, and the peg tip's working height
+    # above it.
     t.table_height = 0.20
     t.tip_height = 0.015
     # S1: peg flange on the wrist, the only arm part that collides.
@@ -39,7 +42,8 @@ def task_config() -> ml_collections.ConfigDict:
     t.ball_friction = (0.3, 0.005, 0.005)
     t.ball_condim = 6
     t.ball_priority = 1
-    # S4: where the ball row starts, as centreline arc length (m); default the start of the +x section.
+    # S4: where the ball row starts, as centreline arc length (m); default the start of the +x
+    # section.
     t.ball_start_s = 0.30
     t.ball_spacing = 0.042
     # S5: start 2 cm inside the entrance, uniform noise up to 5 mm (seeded).
@@ -55,7 +59,8 @@ def task_config() -> ml_collections.ConfigDict:
     t.force_threshold = 25.0
     t.violation_signal = "end"
     # S7: reward variant and terms. 'paper' = -c_pos*|p - p_goal| per action plus terminal rewards;
-    # 'progress' = c_progress * (progress gain along the centreline) per action, same terminal rewards
+    # 'progress' = c_progress * (progress gain along the centreline) per action, same terminal
+    # rewards
     # (removes learnability_notes trap (a)).
     t.reward = "paper"
     t.c_pos = 100.0
@@ -100,7 +105,8 @@ def controller_config() -> ml_collections.ConfigDict:
     c.joint_speed_limits = (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
     # S9 / control_notes 1.3: armature on every joint (stability of the explicit damping at 1 ms).
     c.armature = 0.1
-    # 'reference' runs the impedance law from composer's before_substep; 'fast' advances a raw-MuJoCo
+    # 'reference' runs the impedance law from composer's before_substep; 'fast' advances a
+    # raw-MuJoCo
     # loop over the action period (proven equal in closed loop by tests/tasks/test_fast_path.py).
     c.implementation = "fast"
     return c
@@ -109,7 +115,8 @@ def controller_config() -> ml_collections.ConfigDict:
 def agent_config() -> ml_collections.ConfigDict:
     """SAC task policy, safety critic Q_risk, recovery policy and gate (S15-S20)."""
     a = ml_collections.ConfigDict()
-    # S23/S24: 'recovery_rl' (SAC + Q_risk + recovery gate) or 'sac' (no safety critic, no recovery).
+    # S23/S24: 'recovery_rl' (SAC + Q_risk + recovery gate) or 'sac' (no safety critic, no
+    # recovery).
     a.algorithm = "recovery_rl"
     # S19: SAC hyper-parameters (Recovery RL defaults, gamma 0.9).
     a.gamma = 0.9
@@ -186,7 +193,8 @@ def protocol_config() -> ml_collections.ConfigDict:
     p.steps_every = 50
     # Hard wall-clock cap per trial in seconds (0 = none); a capped trial is marked in its summary.
     p.wall_cap_s = 0.0
-    # S37: TensorBoard loss scalars every this many gradient updates (episode scalars every episode).
+    # S37: TensorBoard loss scalars every this many gradient updates (episode scalars every
+    # episode).
     p.tb_every = 100
     return p
 
