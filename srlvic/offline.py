@@ -30,6 +30,9 @@ log = logging.getLogger(__name__)
 # The keys of config.offline that change what is collected (pre-training and caching keys do not).
 COLLECTION_KEYS = ("transitions", "num_points", "point_noise", "moves_per_reset", "seed")
 DATASET_FIELDS = ("obs", "action", "cost", "next_obs", "mask")
+# Task keys that only shape the reward: the scripted data stores no reward, so the reward variants
+# (S7) share one dataset.
+TASK_KEYS_NOT_COLLECTED = ("reward", "c_pos", "c_progress", "r_col", "r_ent", "r_goal")
 
 
 def _plain(value: Any) -> Any:
@@ -45,7 +48,7 @@ def _plain(value: Any) -> Any:
 def collection_config(config) -> dict:
     """The part of a resolved config that determines the offline dataset (S21)."""
     return {
-        "task": _plain(config.task),
+        "task": {k: v for k, v in _plain(config.task).items() if k not in TASK_KEYS_NOT_COLLECTED},
         "controller": _plain(config.controller),
         "offline": {k: _plain(config.offline[k]) for k in COLLECTION_KEYS},
     }

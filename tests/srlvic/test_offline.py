@@ -43,6 +43,8 @@ def test_collection_hash_keys():
     other.offline.dataset_dir = "/elsewhere"
     other.agent.hidden = 8
     other.seed = 5  # trial seed: one dataset serves every seed
+    other.task.reward = "progress"  # reward variants (S7) share the data
+    other.task.r_col = -1.0
     assert offline.collection_hash(other) == h
     for mutate in (
         lambda x: setattr(x.offline, "transitions", 13),
