@@ -77,6 +77,8 @@ def learning_curves(curves: pd.DataFrame, colours: dict[str, Any], path: str | P
     """Paper Fig. 7: ratio, reward, cumulative successes and violations; mean line, SE band."""
     sns.set_theme(style="whitegrid", context="paper")
     fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    for ax in axes[0]:
+        ax.tick_params(labelbottom=True)
     titles = dict(CURVE_TITLES, reward=reward_title)
     for ax, metric in zip(axes.flat, ["ratio", "reward", "cum_successes", "cum_violations"],
                           strict=True):

@@ -107,7 +107,9 @@ def protocol_table(runs: Runs) -> pd.DataFrame:
             "finished": int(df["done"].sum()),
             "episodes recorded": f"{rec.min()}" if rec.min() == rec.max()
             else f"{rec.min()}-{rec.max()}",
-            "hash": one("hash"),
+            # config hashes differ per seed (S36); the code version is what identifies a study.
+            "git commit": _distinct(df["git_commit"].map(
+                lambda c: str(c)[:10] if isinstance(c, str) else c)),
         })
     return pd.DataFrame(rows)
 
