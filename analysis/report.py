@@ -171,7 +171,8 @@ def build_report(runs_dir: str | Path, out_dir: str | Path, reward_quirk: bool =
                                                           by=("label", "layout"))))
 
     md.append("## Training time (S32)\n")
-    md.append("Hours per run (DONE summary, else the sum of its episode rows); std over seeds (ddof=1).\n\n")
+    md.append("Hours per run (DONE summary, else the sum of its episode rows); "
+              "std over seeds (ddof=1).\n\n")
     md.append(markdown_table(metrics.training_time_table(runs.configs)))
 
     md.append("## Safety critic probe (S30, Fig. 9)\n")

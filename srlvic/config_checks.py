@@ -10,6 +10,7 @@ of an experiment.
 from __future__ import annotations
 
 import importlib.util
+import json
 import math
 import os
 import re
@@ -96,6 +97,16 @@ def number_tuple(n: int, check: Check) -> Check:
         return None
 
     return _check
+
+
+def _listed_offline_points(layout: Any) -> int | None:
+    """How many offline points (S21) the layout file lists, or None if it cannot be read."""
+    path = os.path.join(layout_dir(), f"{layout}.json")
+    try:
+        with open(path) as f:
+            return len(json.load(f).get("offline_points_s", []))
+    except (OSError, ValueError, TypeError):
+        return None
 
 
 def layout_name(v: Any) -> str | None:
@@ -264,6 +275,10 @@ def _cross_checks(flat: dict[str, Any]) -> None:
     if transitions is not None and points is not None and transitions < points:
         _fail("offline.transitions", transitions,
               f"must be >= offline.num_points={points!r} (S21 split)")
+    listed = _listed_offline_points(flat.get("task.layout"))
+    if points is not None and listed is not None and points != listed:
+        _fail("offline.num_points", points,
+              f"must be {listed}: the offline points layout {flat['task.layout']!r} lists (S21)")
 
 
 def validate(config: ml_collections.ConfigDict | Mapping[str, Any]) -> None:

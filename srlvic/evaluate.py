@@ -1,5 +1,5 @@
 """Final-model test of a finished trial (S29, S34): `python -m srlvic.evaluate --run=TRIAL_DIR
-[--episodes=100] [--layout=NAME]`.
+[--episodes=N] [--layout=NAME]` (N defaults to the trial's protocol.final_test_episodes, 100).
 
 Loads the trial's config from its config.json and its final checkpoint, and runs
 `srlvic.trainer.evaluate_policy` (deterministic, gate on). On the training layout the episodes are
@@ -18,9 +18,6 @@ from typing import Any
 from srlvic import config_checks, records
 from srlvic.launch import DONE_FILE, LaunchError, fail, load_trial_config, parse_flags
 
-# The trainer's final test uses evaluation seeds (trial seed, 1, episode): reuse them.
-FINAL_TEST_SEED_BASE = (1,)
-
 
 def load_trial(run: str):
     """(config, agents of the final checkpoint) of a finished trial directory."""
@@ -37,19 +34,23 @@ def load_trial(run: str):
 
 
 def evaluate_run(
-    run: str, episodes: int, layout: str | None = None
+    run: str, episodes: int | None, layout: str | None = None
 ) -> tuple[str, list[dict[str, Any]]]:
-    """Runs the test and writes evaluation.csv / evaluation_<layout>.csv; returns (path, rows)."""
+    """Runs the test and writes evaluation.csv / evaluation_<layout>.csv; returns (path, rows).
+    `episodes` None = the trial's own protocol.final_test_episodes (S29)."""
     from srlvic import trainer
 
     config, agents = load_trial(run)
+    if episodes is None:
+        episodes = int(config.protocol.final_test_episodes)
     name = "evaluation.csv"
     if layout and layout != config.task.layout:
         config.task.layout = layout
         name = f"evaluation_{layout}.csv"
     env = trainer.make_env(config, trainer.eval_env_seed(int(config.seed)))
+    # The same episode seeds as the trainer's own final test.
     rows = trainer.evaluate_policy(config, agents, env, episodes,
-                                   seed_base=FINAL_TEST_SEED_BASE)
+                                   seed_base=trainer.FINAL_TEST_SEED_BASE)
     path = os.path.join(run, name)
     records.write_csv_atomic(path, rows, records.EVALUATION_COLUMNS)
     return path, rows
@@ -59,7 +60,8 @@ def _define_flags() -> None:
     from absl import flags
 
     flags.DEFINE_string("run", None, "Trial directory (DIR/<config.name>/seed_<n>/).")
-    flags.DEFINE_integer("episodes", 100, "Test episodes (S29: 100).")
+    flags.DEFINE_integer("episodes", None,
+                         "Test episodes (default: the trial's protocol.final_test_episodes, S29).")
     flags.DEFINE_string("layout", None, "Another layout (tasks/layouts/<NAME>.json) to test on.")
 
 
@@ -71,7 +73,7 @@ def main(argv: Sequence[str]) -> None:
         fail(f"unexpected arguments: {' '.join(argv[1:])}")
     if not FLAGS.run:
         fail("--run: required (a trial directory)")
-    if FLAGS.episodes < 1:
+    if FLAGS.episodes is not None and FLAGS.episodes < 1:
         fail(f"--episodes={FLAGS.episodes}: must be an integer >= 1")
     if FLAGS.layout is not None and FLAGS.layout not in config_checks.available_layouts():
         fail(f"--layout={FLAGS.layout!r}: " + config_checks.layout_name(FLAGS.layout))

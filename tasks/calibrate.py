@@ -25,7 +25,6 @@ from absl import app, flags
 
 from tasks import cli
 
-WALL_PUSH_DP = 0.03
 # S4 (c): the move size at which a K = 1000 push must pass the balls without a violation.
 SAFE_PUSH_DP = 0.02
 
@@ -44,9 +43,11 @@ def _normalise_dp(dp, dp_max):
     return np.clip(np.asarray(dp) / dp_max, -1.0, 1.0)
 
 
-def wall_push(task_cfg, controller_cfg, k: float, dp: float = WALL_PUSH_DP) -> dict:
+def wall_push(task_cfg, controller_cfg, k: float, dp: float | None = None) -> dict:
     """Peg touching the +x wall of the first straight section (light contact, preload about K x
-    1 mm), then one action of dP = dp into it; a second action holds the same target."""
+    1 mm), then one action of dP = dp into it (default task.dp_max, the 3 cm push of S6); a second
+    action holds the same target."""
+    dp = task_cfg.dp_max if dp is None else dp
     env = _env(task_cfg, controller_cfg, constant_stiffness=k, violation_signal="step_max",
                force_threshold=1e9, ball_count=0)
     lay = env.layout

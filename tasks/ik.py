@@ -10,6 +10,12 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+# Solver constants (not task parameters): convergence tolerance on the stacked position/rotation
+# error, iteration cap and Levenberg-Marquardt damping of the least-squares step.
+IK_TOLERANCE = 1e-7
+IK_MAX_ITERATIONS = 200
+IK_DAMPING = 1e-3
+
 
 def solve_site_pose(
     model: mujoco.MjModel,
@@ -20,9 +26,9 @@ def solve_site_pose(
     target_pos: np.ndarray,
     target_quat: np.ndarray,
     q_init: np.ndarray,
-    tol: float = 1e-7,
-    max_iter: int = 200,
-    damping: float = 1e-3,
+    tol: float = IK_TOLERANCE,
+    max_iter: int = IK_MAX_ITERATIONS,
+    damping: float = IK_DAMPING,
 ) -> tuple[np.ndarray, float]:
     """Return (q, final error norm). Raises RuntimeError if it does not converge."""
     q = np.array(q_init, dtype=float)

@@ -199,14 +199,15 @@ class Layout:
         return float(self._cum[k] + t[k])
 
     def offline_points(self, n: int) -> np.ndarray:
-        """(n, 2) S21 start points: the layout's listed arc lengths when n matches, else spread
-        evenly along the centreline (inside the entrance and before the exit)."""
+        """(n, 2) S21 start points at the layout's listed arc lengths (`offline_points_s`, chosen
+        per layout at the turns and near the balls); n must match how many the layout lists."""
         listed = self.spec.get("offline_points_s", [])
-        if len(listed) == n:
-            s = np.asarray(listed, dtype=float)
-        else:
-            s = np.linspace(0.05, self.length - 0.05, n)
-        return np.array([self.point_at(v) for v in s])
+        if len(listed) != n:
+            raise ValueError(
+                f"offline.num_points={n}: layout {self.name!r} lists {len(listed)} offline points "
+                f"(offline_points_s in its layout file)"
+            )
+        return np.array([self.point_at(v) for v in np.asarray(listed, dtype=float)])
 
     def left_entrance(self, xy) -> bool:
         """True once xy lies outside the entrance line (S5 termination ii)."""

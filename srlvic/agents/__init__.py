@@ -34,9 +34,7 @@ class Agents(NamedTuple):
                 part.load_state_dict(state[name])
 
 
-def build(
-    agent_cfg, obs_dim: int = 9, wrench_dim: int = 6, act_dim: int = 4, seed: int = 0
-) -> Agents:
+def build(agent_cfg, *, obs_dim: int, wrench_dim: int, act_dim: int, seed: int) -> Agents:
     """S23/S24: 'recovery_rl' builds all three parts, 'sac' only the task policy."""
     if agent_cfg.algorithm not in ALGORITHMS:
         raise ValueError(

@@ -38,6 +38,7 @@ BAD = [
     ("--config.task.horizon=-1", "task.horizon"),
     ("--config.agent.hidden=0", "agent.hidden"),
     ("--config.agent.batch_size=0", "agent.batch_size"),
+    ("--config.offline.num_points=5", "offline.num_points"),  # the layout lists 6 (S21)
     ("--config.agent.updates_per_step=0", "agent.updates_per_step"),
     ("--config.task.action_period=0.0015", "task.action_period"),
     ("--config.agent.pos_fraction=1", "agent.pos_fraction"),

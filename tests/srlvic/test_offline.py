@@ -74,10 +74,12 @@ def test_collect_cache_and_pretrain(tmp_path):
     assert meta["per_point"] == offline.split_counts(n, 6)
     assert set(np.unique(data["cost"])) <= {0.0, 1.0}
     assert np.all(data["mask"][data["cost"] == 1.0] == 0.0)  # a violation is terminal (S16)
-    # Each start lies near its offline point (reset to the point + noise, then one move <= 3 cm).
+    # Each start (one move per reset) is its offline point plus uniform noise of at most
+    # point_noise per axis, up to the IK's settling error (< 1 mm).
+    assert config.offline.moves_per_reset == 1
     points = np.asarray(_make_env(config)(0).layout.offline_points(6))
     dist = np.linalg.norm(data["obs"][:, 6:8] - points[data["point"]], axis=1)
-    assert dist.max() < 0.02, dist
+    assert dist.max() < config.offline.point_noise * np.sqrt(2) + 1e-3, dist
     # Cached: no temp files, both files present, the same data reused without any environment.
     names = sorted(os.listdir(tmp_path))
     assert len(names) == 2 and all(p.startswith("offline_") for p in names), names
@@ -102,9 +104,9 @@ def test_collect_cache_and_pretrain(tmp_path):
     from srlvic.replay import ConstraintBuffer
 
     config.agent.hidden = config.agent.risk_hidden = 16
-    if "recovery_hidden" in config.agent:
-        config.agent.recovery_hidden = 16
-    ag = agents_mod.build(config.agent, seed=0)
+    config.agent.recovery_hidden = 16
+    ag = agents_mod.build(config.agent, obs_dim=9, wrench_dim=6, act_dim=4, seed=0)
+    twin = agents_mod.build(config.agent, obs_dim=9, wrench_dim=6, act_dim=4, seed=0)
     scaler = ObsScaler(config.agent.force_scale, config.agent.torque_scale,
                        config.agent.position_scale)
     buf = ConstraintBuffer(capacity=100, obs_dim=9, act_dim=4, pos_fraction=0.0)
@@ -116,6 +118,15 @@ def test_collect_cache_and_pretrain(tmp_path):
     assert [r["update"] for r in rows] == [10, 20, 25]
     assert all(np.isfinite(r["q_risk_loss"]) and np.isfinite(r["recovery_loss"]) for r in rows)
     after = list(ag.safety_critic.q_risk.parameters())
-    changed = [not np.allclose(b.numpy(), a.detach().numpy())
-               for b, a in zip(before, after, strict=True)]
-    assert any(changed)
+    assert any(not np.allclose(b.numpy(), a.detach().numpy())
+               for b, a in zip(before, after, strict=True))
+    # Pre-training is exactly 25 Recovery RL steps (Q_risk, then recovery) on the sampled batches.
+    rng = np.random.default_rng(0)
+    for _ in range(25):
+        agents_mod.update_risk(twin.safety_critic, twin.recovery_policy, twin.task_policy,
+                               buf.sample(8, rng))
+    for mine, ref in ((ag.safety_critic.q_risk, twin.safety_critic.q_risk),
+                      (ag.safety_critic.q_risk_target, twin.safety_critic.q_risk_target),
+                      (ag.recovery_policy.policy, twin.recovery_policy.policy)):
+        for a, b in zip(mine.parameters(), ref.parameters(), strict=True):
+            np.testing.assert_array_equal(a.detach().numpy(), b.detach().numpy())

@@ -59,8 +59,10 @@ def _close(a: list[dict[str, str]], b: list[dict[str, str]]) -> None:
 
 def test_evaluate_reproduces_the_final_test(trial):
     before = _without_wall_time(_rows(trial / "evaluation.csv"))
-    result = _tool("srlvic.evaluate", f"--run={trial}", f"--episodes={len(before)}")
+    # No --episodes: the trial's own protocol.final_test_episodes, so the whole test is redone.
+    result = _tool("srlvic.evaluate", f"--run={trial}")
     assert result.returncode == 0, result.stderr[-3000:]
+    assert len(before) == 2 and f"{len(before)} episodes" in result.stderr
     _close(_without_wall_time(_rows(trial / "evaluation.csv")), before)
 
 
@@ -92,7 +94,9 @@ def test_probe_csv_columns_and_determinism(trial):
     assert len(rows) == config.protocol.probe_actions
     for r in rows:
         assert config.task.k_min <= float(r["kx"]) <= config.task.k_max
-        assert np.hypot(float(r["dpx"]), float(r["dpy"])) <= config.task.dp_max * np.sqrt(2) + 1e-9
+        # S30 random move: a direction and a size in [0, dp_max], so |dP| <= dp_max (a disc).
+        assert float(r["dp_norm"]) == pytest.approx(np.hypot(float(r["dpx"]), float(r["dpy"])))
+        assert float(r["dp_norm"]) <= config.task.dp_max + 1e-9
         assert float(r["k_norm"]) == pytest.approx(np.hypot(float(r["kx"]), float(r["ky"])))
         assert 0.0 <= float(r["force_norm"]) and r["violation"] in ("0", "1")
     result = _tool("srlvic.probe", f"--run={trial}")

@@ -25,8 +25,7 @@ def smoke_config(dataset_dir, episodes: int = 3, algorithm: str = "recovery_rl")
     c.task.horizon = 20
     c.agent.updates_per_step = 2
     c.agent.hidden = c.agent.risk_hidden = 32
-    if "recovery_hidden" in c.agent:
-        c.agent.recovery_hidden = 32
+    c.agent.recovery_hidden = 32
     c.agent.batch_size = 16
     c.agent.warmup_steps = 10
     c.agent.replay_capacity = 5_000
@@ -44,11 +43,12 @@ FLAGS = ("success", "violation", "left_entrance")
 
 def _check_rows(df: pd.DataFrame, columns, horizon: int) -> None:
     assert tuple(df.columns) == tuple(columns)
-    assert (df[list(FLAGS)].sum(axis=1) <= 1).all()
     assert ((df["steps"] >= 1) & (df["steps"] <= horizon)).all()
     assert ((df["recovery_steps"] >= 0) & (df["recovery_steps"] <= df["steps"])).all()
-    # The episode ended early iff a termination flag is set.
-    assert ((df["steps"] < horizon) == (df[list(FLAGS)].sum(axis=1) == 1)).all()
+    # An episode that ended before the horizon was terminated: some termination flag is set (a
+    # step can set several, e.g. reaching the goal while violating; one on the last step too).
+    early = df["steps"] < horizon
+    assert (df.loc[early, list(FLAGS)].sum(axis=1) >= 1).all()
 
 
 @pytest.mark.slow

@@ -217,19 +217,51 @@ def test_every_layout_resets_at_entrance_and_offline_points(config, layout):
     env.step(np.zeros(4))
 
 
-@pytest.mark.parametrize("signal", ["window_mean", "step_max"])
-def test_violation_signals(config, signal):
-    env = make(config, violation_signal=signal, ball_count=0)
-    obs = _push(env, [0.009, 0.12], [1.0, 0.0], n=1)
-    env2 = make(config, violation_signal="end", ball_count=0)
-    obs2 = _push(env2, [0.009, 0.12], [1.0, 0.0], n=1)
-    np.testing.assert_array_equal(obs, obs2)  # the signal choice never changes the physics
+def _impact(config, signal, threshold):
+    """One K = 1000 action of 3 cm into the +x wall from a 1 mm gap: -> (obs, terminated, info)."""
+    env = make(config, violation_signal=signal, ball_count=0, force_threshold=threshold)
+    env.reset(start_xy=np.array([0.009, 0.12]))
+    obs, _, terminated, _, info = env.step(np.array([1.0, 1.0, 1.0, 0.0]))
+    return obs, terminated, info
+
+
+def test_violation_signal_selects_the_judged_force(config):
+    """S6: 'end', 'window_mean' and 'step_max' judge different forces of the same physics."""
+    runs = {s: _impact(config, s, 1e9) for s in ("end", "window_mean", "step_max")}
+    for obs, _, info in runs.values():  # the signal choice never changes the physics
+        np.testing.assert_array_equal(obs, runs["end"][0])
+        assert info["force_end"] == runs["end"][2]["force_end"]
+    f = {s: info["force_norm"] for s, (_, _, info) in runs.items()}
+    assert f["end"] == runs["end"][2]["force_end"]
+    assert f["step_max"] > f["end"] > f["window_mean"] > 0.0  # the impact peak exceeds the end
+    threshold = 0.5 * (f["end"] + f["window_mean"])
+    for signal, expected in (("end", True), ("window_mean", False), ("step_max", True)):
+        _, terminated, info = _impact(config, signal, threshold)
+        assert info["violation"] is expected and terminated is expected, signal
 
 
 def test_obs_noise_is_seeded_ou(config):
+    """S33: observation = clean observation + OU noise n_t = (1 - theta) n_{t-1} + sigma eps_t."""
     cfg = copy.deepcopy(config)
     cfg.task.obs_noise.enabled = True
-    a, b = MazeEnv(cfg.task, cfg.controller, 1), MazeEnv(cfg.task, cfg.controller, 1)
-    oa, ob = a.reset(), b.reset()
-    np.testing.assert_array_equal(oa, ob)
-    assert np.std(a.step(np.zeros(4))[0][:3]) > 0.0
+    noisy = MazeEnv(cfg.task, cfg.controller, 1)
+    twin = MazeEnv(cfg.task, cfg.controller, 1)
+    other = MazeEnv(cfg.task, cfg.controller, 2)
+    clean = MazeEnv(config.task, config.controller, 1)
+    first = [e.reset() for e in (noisy, twin, clean)]
+    np.testing.assert_array_equal(first[0], first[1])  # same seed, same noise
+    n = cfg.task.obs_noise
+    sigma = np.array([n.sigma_force] * 6 + [n.sigma_position] * 3)
+    prev = first[0] - first[2]
+    assert np.all(np.abs(prev[:6]) > 0.0)
+    eps_rng = np.random.RandomState(1 + 7919)  # the noise RNG MazeEnv seeds from the env seed
+    expected = -n.theta * 0.0 + sigma * eps_rng.randn(9)  # first draw from n_{-1} = 0
+    np.testing.assert_allclose(prev, expected, rtol=1e-9, atol=1e-12)
+    for _ in range(3):
+        o_noisy, o_twin, o_clean = (e.step(np.zeros(4))[0] for e in (noisy, twin, clean))
+        np.testing.assert_array_equal(o_noisy, o_twin)
+        noise = o_noisy - o_clean
+        np.testing.assert_allclose(noise, (1 - n.theta) * prev + sigma * eps_rng.randn(9),
+                                   rtol=1e-6, atol=1e-9)
+        prev = noise
+    assert not np.array_equal(other.reset(), first[0])

@@ -41,7 +41,9 @@ def test_every_layout_builds_and_serialises(name):
     # peg radius.
     for s in np.linspace(0.0, lay.length, 60).tolist() + [lay.progress(p) for p in pts]:
         p = lay.point_at(s)
-        assert _clearance(lay, p) > 0.0145 or name == "complex"
+        # "complex" has 13 mm wall stubs into the channel (the peg must step sideways past them,
+        # a 37 mm gap for the 30 mm peg): on the centreline its clearance drops to 12 mm.
+        assert _clearance(lay, p) > (0.0145 if name != "complex" else 0.0115), (name, p)
 
 
 def _clearance(lay, p):
