@@ -5,8 +5,9 @@
 - `ConstraintBuffer`: the safety buffer (obs, act, cost, next_obs, mask) with full 9-D observations
   (S16: a' comes from the task policy on s'). It keeps the violating (cost > 0) and safe slot
   indices incrementally, so a batch holds exactly int(batch * pos_fraction) violating transitions,
-  drawn without replacement, and the rest safe ones (also without replacement). pos_fraction <= 0
-  means uniform sampling over everything (Recovery RL's pos_fraction = -1).
+  drawn without replacement (with replacement where fewer are stored), and the rest safe ones.
+  pos_fraction <= 0 would mean uniform sampling (Recovery RL's -1); the config rules require
+  pos_fraction in (0, 1) (S16), so only direct users of the class reach that branch.
 
 mask = 1 - terminal (a time-limit cut is not terminal). `sample` needs an explicit
 `np.random.Generator`, so batch order is part of the trainer's seeded state. `state_dict` keeps only
