@@ -119,3 +119,26 @@ def test_smoke_variant_runs_end_to_end(stem, workdir, dataset_dir):
         assert rows("probe.csv") == config.protocol.probe_actions
     else:
         assert not (trial / "probe.csv").exists()
+
+
+@pytest.mark.slow
+def test_report_builds_from_the_smoke_runs(workdir, tmp_path):
+    """Issue 5: `python -m analysis.report` on the real smoke records of every experiment file
+    (the end-to-end test above filled `workdir`; run alone, this test makes them first)."""
+    missing = [s for s in EXPERIMENTS if not (workdir / f"{s}-smoke" / "seed_0" / "DONE").exists()]
+    for stem in missing:
+        file = os.path.join(ROOT, "experiments", f"{stem}.py")
+        subprocess.run([sys.executable, "-m", "srlvic.launch", f"--config={file}:smoke",
+                        f"--workdir={workdir}", "--noprogress"], check=True, capture_output=True,
+                       timeout=300, cwd=ROOT)
+    out = tmp_path / "report"
+    result = subprocess.run([sys.executable, "-m", "analysis.report", f"--runs={workdir}",
+                             f"--out={out}"], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert result.returncode == 0, result.stderr[-3000:]
+    report = (out / "report.md").read_text()
+    for stem in EXPERIMENTS:
+        assert f"{stem}-smoke" in report
+    pngs = {p.name for p in out.glob("*.png")}
+    assert "learning_curves.png" in pngs
+    assert {f"traj_{s}-smoke.png" for s in EXPERIMENTS} <= pngs
+    assert any(name.startswith("probe_srl_vic-smoke") for name in pngs)
