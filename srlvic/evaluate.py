@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from srlvic import config_checks, records
-from srlvic.launch import DONE_FILE, LaunchError, fail, load_trial_config, parse_flags
+from srlvic.launch import DONE_FILE, LaunchError, fail, load_trial_config, run_app
 
 
 def load_trial(run: str):
@@ -88,10 +88,7 @@ def main(argv: Sequence[str]) -> None:
 
 
 def run() -> None:
-    from absl import app
-
-    _define_flags()
-    app.run(main, flags_parser=parse_flags)
+    run_app(_define_flags, main)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ import torch
 from torch import Tensor, nn
 
 from srlvic import records
-from srlvic.launch import LaunchError, config_hash, fail, parse_flags
+from srlvic.launch import LaunchError, config_hash, fail, run_app
 
 CONTRACT_EXTRA_FILE = "contract.json"
 
@@ -137,10 +137,7 @@ def main(argv: Sequence[str]) -> None:
 
 
 def run() -> None:
-    from absl import app
-
-    _define_flags()
-    app.run(main, flags_parser=parse_flags)
+    run_app(_define_flags, main)
 
 
 if __name__ == "__main__":

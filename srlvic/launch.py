@@ -606,11 +606,16 @@ def main(argv: Sequence[str]) -> None:
         sys.exit(1)
 
 
-def run() -> None:
+def run_app(define_flags, main) -> None:
+    """Defines a tool's flags and runs its absl `main` with the one-line error parser (S38)."""
     from absl import app
 
-    _define_flags()
+    define_flags()
     app.run(main, flags_parser=parse_flags)
+
+
+def run() -> None:
+    run_app(_define_flags, main)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from srlvic import records
-from srlvic.launch import LaunchError, fail, parse_flags
+from srlvic.launch import LaunchError, fail, run_app
 
 PROBE_CSV = "probe.csv"
 PROBE_COLUMNS = (
@@ -122,10 +122,7 @@ def main(argv: Sequence[str]) -> None:
 
 
 def run() -> None:
-    from absl import app
-
-    _define_flags()
-    app.run(main, flags_parser=parse_flags)
+    run_app(_define_flags, main)
 
 
 if __name__ == "__main__":
