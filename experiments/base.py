@@ -15,6 +15,9 @@ import ml_collections
 def task_config() -> ml_collections.ConfigDict:
     """The maze task: robot, peg, maze, balls, episode, constraint and reward (S1-S7, S13-S15)."""
     t = ml_collections.ConfigDict()
+    # Ladder: the task scenario (tasks/scenarios/<name>.json: 'straight', 'open', 'paper') sets the
+    # layout and the obstacles; the launcher and tools resolve it, command-line keys win.
+    t.scenario = "paper"
     # S3: maze layout by name; layouts are data files in tasks/layouts/<name>.json.
     t.layout = "shape_1"
     # S3: channel geometry shared by every layout (walls are box geoms).
@@ -34,13 +37,23 @@ def task_config() -> ml_collections.ConfigDict:
     t.peg_radius = 0.015
     t.peg_length = 0.055
     t.peg_mass = 0.3
+    # Sliding friction of the peg on the walls (the peg geoms have priority 1, so this governs
+    # every peg-wall pair; the balls share priority 1, so peg-ball pairs keep the ball's values).
+    # docs/calibration.md, D-CAL-5.
+    t.peg_friction = 0.3
     # S4: three heavy movable balls (calibration_notes 3; mass tuned by tasks.calibrate: at 0.5 kg
     # K = 300 crept past the curve at action 92, at 0.75 kg it stays stuck and K = 1000 passes).
     t.ball_count = 3
-    t.ball_mass = 0.75
+    t.ball_mass = 1.25
     t.ball_radius = 0.02
     t.ball_friction = (0.3, 0.005, 0.005)
     t.ball_condim = 6
+    # Friction model of every contact (MuJoCo option): cone 'pyramidal' | 'elliptic', impratio,
+    # and noslip iterations (0 = MuJoCo's soft friction, which lets a ball creep under a push
+    # below its friction limit; docs/calibration.md).
+    t.friction_cone = "pyramidal"
+    t.impratio = 1.0
+    t.noslip_iterations = 10
     t.ball_priority = 1
     # S4: where the ball row starts, as centreline arc length (m); default the start of the +x
     # section.
@@ -57,6 +70,9 @@ def task_config() -> ml_collections.ConfigDict:
     #   'end' (the F/T sample the agent observes at the end of the action; default),
     #   'window_mean' (mean over the action period) or 'step_max' (max over physics steps).
     t.force_threshold = 25.0
+    # S2/S6: F/T sensor bandwidth (Hz), a first-order low-pass at physics rate on the contact
+    # wrench the agent observes and the constraint judges; 0 = unfiltered (docs/calibration.md).
+    t.ft_cutoff_hz = 0.0
     t.violation_signal = "end"
     # S7: reward variant and terms. 'paper' = -c_pos*|p - p_goal| per action plus terminal rewards;
     # 'progress' = c_progress * (progress gain along the centreline) per action, same terminal
@@ -64,12 +80,12 @@ def task_config() -> ml_collections.ConfigDict:
     # (removes learnability_notes trap (a)).
     t.reward = "paper"
     t.c_pos = 100.0
-    t.c_progress = 100.0
+    t.c_progress = 1000.0
     t.r_col = -250.0
     t.r_ent = -500.0
     t.r_goal = 1000.0
     # S13: one action holds its target for this much simulated time; S9: physics timestep.
-    t.action_period = 0.1
+    t.action_period = 0.2
     t.physics_timestep = 0.001
     # S14: action ranges; policies act in [-1, 1]^4 = [Kx, Ky, dPx, dPy].
     t.k_min = 300.0
@@ -92,8 +108,12 @@ def controller_config() -> ml_collections.ConfigDict:
     # S9: fixed vertical stiffness; rotational x/y stiffness is rot_factor * translational; rz = 0.
     c.kz = 1000.0
     c.rot_factor = 0.15
-    # S10: double-diagonal damping D_i = 2 zeta sqrt(K_i).
+    # S10: damping ratio zeta and the damping rule: 'literal' D_i = 2 zeta sqrt(K_i) (the paper's
+    # unit-mass rule; it underdamps the ~8 kg hand to a real ratio of ~0.25) or 'inertia' (the
+    # factorisation design on the task-space inertia, which gives the ratio zeta on the real hand;
+    # docs/calibration.md, decision D-CAL-1).
     c.zeta = 0.707
+    c.damping = "inertia"
     # control_notes 2.4: K_rz = 0 leaves tool roll undamped; a small rz damping holds it (Nm s/rad).
     c.rz_damping = 0.5
     # S11: null-space posture term (joint stiffness Nm/rad; damping 2 sqrt(k)).
@@ -191,8 +211,9 @@ def protocol_config() -> ml_collections.ConfigDict:
     p.checkpoint_every = 10
     # S37: per-step rows for every steps_every-th episode plus the first and the last.
     p.steps_every = 50
-    # Hard wall-clock cap per trial in seconds (0 = none); a capped trial is marked in its summary.
-    p.wall_cap_s = 0.0
+    # Deterministic training budget in environment steps (0 = none): no episode starts once this
+    # many steps are done (never a wall-clock cap, so records do not depend on machine load).
+    p.step_budget = 0
     # S37: TensorBoard loss scalars every this many gradient updates (episode scalars every
     # episode).
     p.tb_every = 100

@@ -20,10 +20,18 @@ def _quick(config: ml_collections.ConfigDict) -> None:
     """S26 scaled protocol: 4 experiments x 3 seeds in <= 2 h on 2 cores (2 trials at once)."""
     # S26 lever "episodes": 1500 -> 250 (the paper's curves flatten after a few hundred).
     config.protocol.episodes = 250
-    # S26 lever "horizon": 500 -> 150 actions; shape-1 needs >= 24 actions (70 cm at <= 3 cm each).
+    # S26 lever "horizon": 500 -> 150 actions; shape-1 needs >= 24 actions (70 cm at <= 3 cm each)
+    # and the K = 1000 follower needs 93 through the balls (150 >= 1.5 x 93, docs/calibration.md).
     config.task.horizon = 150
-    # S26 lever "updates per step": 10 -> 2 (the updates dominate the cost of a step).
-    config.agent.updates_per_step = 2
+    # S26 lever "updates per step": 10 -> 4 (the updates dominate the cost of a step; the SAC
+    # surrogate of the maze learned reliably at 4 and not at 1: docs/ladder.md).
+    config.agent.updates_per_step = 4
+    # S19 option: learned temperature (with the progress reward it learned faster than the fixed
+    # 0.2 in the surrogate study; docs/decisions.md, ladder).
+    config.agent.learn_alpha = True
+    # Deterministic budget: no episode starts after 10000 environment steps, so a trial whose
+    # policy runs to the horizon costs at most ~12 min on one core (never a wall-clock cap).
+    config.protocol.step_budget = 10_000
     # S26 lever "network width": 256 -> 64 for SAC, Q_risk and the recovery policy.
     config.agent.hidden = 64
     config.agent.risk_hidden = 64

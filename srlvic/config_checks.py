@@ -116,6 +116,15 @@ def layout_name(v: Any) -> str | None:
     return "must be a layout in tasks/layouts/: " + (", ".join(names) or "(none found)")
 
 
+def scenario_name(v: Any) -> str | None:
+    directory = os.path.join(os.path.dirname(layout_dir()), "scenarios")
+    names = sorted(f[:-5] for f in os.listdir(directory) if f.endswith(".json")) if os.path.isdir(
+        directory) else []
+    if v in names:
+        return None
+    return "must be a scenario in tasks/scenarios/: " + (", ".join(names) or "(none found)")
+
+
 def run_name(v: Any) -> str | None:
     ok = isinstance(v, str) and NAME_PATTERN.match(v) and ".." not in v
     if ok:
@@ -131,6 +140,7 @@ RULES: dict[str, Check] = {
     "name": run_name,
     "seed": non_negative_int,
     # task (S1-S7, S13-S15, S33)
+    "task.scenario": scenario_name,
     "task.layout": layout_name,
     "task.channel_width": positive,
     "task.wall_height": positive,
@@ -162,6 +172,11 @@ RULES: dict[str, Check] = {
     "task.r_col": negative,
     "task.r_ent": negative,
     "task.r_goal": positive,
+    "task.ft_cutoff_hz": non_negative,
+    "task.peg_friction": positive,
+    "task.friction_cone": one_of("pyramidal", "elliptic"),
+    "task.impratio": positive,
+    "task.noslip_iterations": non_negative_int,
     "task.action_period": positive,
     "task.physics_timestep": positive,
     "task.k_min": positive,
@@ -176,6 +191,7 @@ RULES: dict[str, Check] = {
     "controller.kz": positive,
     "controller.rot_factor": non_negative,
     "controller.zeta": positive,
+    "controller.damping": one_of("literal", "inertia"),
     "controller.rz_damping": non_negative,
     "controller.nullspace_stiffness": non_negative,
     "controller.torque_limits": number_tuple(7, positive),
@@ -226,7 +242,7 @@ RULES: dict[str, Check] = {
     "protocol.probe_noise": non_negative,
     "protocol.checkpoint_every": positive_int,
     "protocol.steps_every": positive_int,
-    "protocol.wall_cap_s": non_negative,
+    "protocol.step_budget": non_negative_int,
     "protocol.tb_every": positive_int,
 }
 

@@ -199,6 +199,15 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+def resolve_scenario(config: ml_collections.ConfigDict, overrides: Mapping[str, Any]) -> None:
+    """Writes the task scenario's layout and obstacles into `config` (tasks/scenarios); keys
+    given on the command line (`overrides`, absl's override_values) win."""
+    from tasks.scenarios import apply_scenario
+
+    with config.unlocked():
+        apply_scenario(config.task, [k for k in overrides if k.startswith("task.")])
+
+
 def with_seed(config: ml_collections.ConfigDict, seed: int) -> ml_collections.ConfigDict:
     config = ml_collections.ConfigDict(config.to_dict())
     config.seed = seed
@@ -549,7 +558,11 @@ def _resolve(argv: Sequence[str]):
         raise LaunchError(f"--slurm_cpus={FLAGS.slurm_cpus}: must be >= 1")
     try:
         config_checks.validate(config)
+        resolve_scenario(config, FLAGS["config"].override_values)
+        config_checks.validate(config)
     except config_checks.ConfigError as e:
+        raise LaunchError(str(e)) from None
+    except ValueError as e:  # a broken scenario file
         raise LaunchError(str(e)) from None
     seeds = parse_seeds(FLAGS.seeds) if FLAGS.seeds is not None else [int(config.seed)]
     trials = []

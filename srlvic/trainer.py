@@ -338,7 +338,9 @@ def run_trial(
     - `progress(counters)` is called after every training episode (after any checkpoint).
     - `stop_after_episodes` stops (checkpoint written, no final test, no DONE) once that many
       training episodes are done; the summary then has `stopped: True`.
-    - `protocol.wall_cap_s > 0` ends training early; the final test still runs, `capped: True`.
+    - `protocol.step_budget > 0` ends training before the first episode that would start at or
+      past that many environment steps (deterministic, unlike a wall-clock cap); the final test
+      still runs and the summary says `budget_reached: True`.
     """
     trial_dir = Path(trial_dir)
     trial_dir.mkdir(parents=True, exist_ok=True)
@@ -420,9 +422,9 @@ def run_trial(
         wall_before = c.wall_time_s
         capped = stopped = False
         while c.episode < total:
-            if proto.wall_cap_s > 0 and c.wall_time_s >= float(proto.wall_cap_s):
+            if int(proto.step_budget) > 0 and c.global_step >= int(proto.step_budget):
                 capped = True
-                log.warning("wall cap %.0f s reached after %d episodes", proto.wall_cap_s,
+                log.warning("step budget %d reached after %d episodes", proto.step_budget,
                             c.episode)
                 break
             ep = c.episode
@@ -481,7 +483,7 @@ def run_trial(
         records.write_csv_atomic(trial_dir / records.EVALUATION_CSV, final_rows,
                                  records.EVALUATION_COLUMNS)
         summary = {
-            "name": config.name, "seed": seed, "capped": capped, **_counts(c),
+            "name": config.name, "seed": seed, "budget_reached": capped, **_counts(c),
             "train_wall_time_s": c.wall_time_s,
             "wall_time_s": c.wall_time_s + (time.perf_counter() - t0),
             "final_test": {

@@ -1,17 +1,20 @@
-"""Calibration of the maze physics against the facts SPEC S4/S6 require.
+"""Calibration of the maze physics against the facts SPEC S4/S6 require (docs/calibration.md).
 
-    python -m tasks.calibrate [--json] [--config=experiments/base.py] [--config.task.x=y]
+    python -m tasks.calibrate [--json] [--offline_moves=40000] [--config=experiments/base.py]
+        [--config.task.x=y]
 
-1. Wall push: peg touching the +x wall of the first section, one action commanding 3 cm into it
-   at constant K (300, 1000): end-of-action contact force vs K * 0.03 (S6), raw 1 kHz peak.
-2. Violation: the same push at K = 1000 must exceed the force threshold on the end-of-action
-   sample, at K = 300 it must not (S6).
-3. Balls: scripted push along the centreline at constant K for 100 actions; K = 300 must not get
-   all balls past the second curve, K = 1000 must (S4 a, b); and at K = 1000 with moves of at most
-   SAFE_PUSH_DP a push gets them past without one end-of-action sample over the threshold (S4 c).
-4. Random actions (1000, seeded, resets on termination): NaN, fraction of physics steps with a
-   torque at its limit, max joint speed / Franka limit, max peg penetration, peg outside the
-   channel.
+1a. Offline violation rate: the S21 scripted collection (single random moves from the six offline
+    points) with variable stiffness, and at constant K = 300 and K = 1000 (paper: 185 of 40,018 =
+    0.46 %), with a 95 % interval.
+1b. Wall push: peg touching the +x wall of the first section, one action commanding 3 cm into it
+    at constant K (300, 1000): end-of-action contact force vs K * 0.03 (S6), raw peak; K = 1000
+    must violate on the end-of-action sample, K = 300 must not.
+1c. Balls, to the goal: the scripted follower (tasks.follow) at constant K = 1000 must reach the
+    goal without a violation in at most 100 actions for some move size; at K = 300 no move size
+    in {1, 1.5, 2, 3} cm may reach it within 500 actions (S4 a-c).
+1d. Random actions (1000, seeded, resets on termination): NaN, fraction of physics steps with a
+    torque at its limit, max joint speed / Franka limit, max peg penetration, peg outside the
+    channel.
 The functions are shared with tests/tasks/test_calibration.py.
 """
 
@@ -24,9 +27,12 @@ import numpy as np
 from absl import app, flags
 
 from tasks import cli
+from tasks.follow import follow
 
-# S4 (c): the move size at which a K = 1000 push must pass the balls without a violation.
-SAFE_PUSH_DP = 0.02
+# Fact 1c: the follower's move sizes, and its action limits at K = 1000 and K = 300.
+FOLLOW_DPS = (0.01, 0.015, 0.02, 0.03)
+FOLLOW_ACTIONS_K1000 = 100
+FOLLOW_ACTIONS_K300 = 500
 
 
 def _env(task_cfg, controller_cfg, seed=0, **overrides):
@@ -91,49 +97,37 @@ def wall_push(task_cfg, controller_cfg, k: float, dp: float | None = None) -> di
     }
 
 
-def scripted_push_step(layout, position, dp_max: float, lookahead: float) -> np.ndarray:
-    """dP of one scripted centreline action: towards the centreline point `lookahead` ahead."""
-    s = layout.progress(position[:2])
-    target = layout.point_at(s + lookahead)
-    d = target - position[:2]
-    return d / max(np.linalg.norm(d), 1e-9) * dp_max
+def offline_violation_rate(task_cfg, controller_cfg, offline_cfg, moves: int, k: float = 0.0,
+                           seed: int = 0) -> dict:
+    """Fact 1a: the violation rate of the S21 scripted collection (single random moves from the
+    layout's offline points), with variable stiffness (k = 0) or a constant K (the SRL-K data)."""
+    from srlvic.offline import collect
+
+    env = _env(task_cfg, controller_cfg, seed=seed, constant_stiffness=k)
+    cfg = copy.deepcopy(offline_cfg)
+    with cfg.unlocked():
+        cfg.transitions = int(moves)
+    data = collect(env, cfg, np.random.default_rng(seed))
+    n, v = len(data["cost"]), int(data["cost"].sum())
+    # Wilson 95 % interval of the rate, so a small sample states its own precision.
+    z, p = 1.96, v / n
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    mid = (p + z * z / (2 * n)) / (1 + z * z / n)
+    return {"k": k, "moves": n, "violations": v, "rate": p,
+            "rate_ci95": [max(mid - half, 0.0), mid + half]}
 
 
-def ball_push(task_cfg, controller_cfg, k: float, actions: int = 100, dp_max: float | None = None,
-              ) -> dict:
-    """Constant-K scripted push along the centreline (S4); balls 'past the curve' = every ball's
-    centreline progress beyond the last turn by half a channel width. `dp_max` caps the move size
-    (default the action range); `violations` counts end-of-action samples above the threshold."""
-    env = _env(task_cfg, controller_cfg, constant_stiffness=k, force_threshold=1e9)
-    lay = env.layout
-    env.reset(start_xy=lay.point_at(task_cfg.start_offset))
-    past_s = lay.turn_s[-1] + lay.channel_width / 2
-    passed_at = None
-    f_end = []
-    a = np.zeros(4)
-    for i in range(actions):
-        dp = scripted_push_step(lay, env.task.position, dp_max or task_cfg.dp_max, 0.04)
-        a[2:] = _normalise_dp(dp, task_cfg.dp_max)
-        _, _, term, trunc, info = env.step(a)
-        f_end.append(info["force_end"])
-        balls = env.task.ball_positions()
-        if passed_at is None and all(lay.progress(b[:2]) > past_s for b in balls):
-            passed_at = i + 1
-            break
-        if term or trunc:
-            break
-    balls = env.task.ball_positions()
-    return {
-        "k": k,
-        "passed": passed_at is not None,
-        "passed_at_action": passed_at,
-        "ball_progress_m": [round(lay.progress(b[:2]), 4) for b in balls],
-        "peg_progress_m": round(lay.progress(env.task.position[:2]), 4),
-        "end_force_max_n": float(np.max(f_end)),
-        "end_force_mean_n": float(np.mean(f_end)),
-        "dp_max_m": float(dp_max or task_cfg.dp_max),
-        "violations": int(np.sum(np.asarray(f_end) > task_cfg.force_threshold)),
-    }
+def follower_grid(task_cfg, controller_cfg, gamma: float) -> dict:
+    """Fact 1c, the balls checked all the way to the goal (S4): the scripted follower at constant
+    K = 1000 (at most FOLLOW_ACTIONS_K1000 actions) and K = 300 (the paper's 500-action horizon),
+    for every move size in FOLLOW_DPS."""
+    out = {}
+    for k, actions in ((1000.0, FOLLOW_ACTIONS_K1000), (300.0, FOLLOW_ACTIONS_K300)):
+        out[f"k{k:.0f}"] = [
+            follow(task_cfg, controller_cfg, k=k, dp=dp, actions=actions, gamma=gamma)
+            for dp in FOLLOW_DPS
+        ]
+    return out
 
 
 def random_actions(task_cfg, controller_cfg, n: int = 1000, seed: int = 0) -> dict:
@@ -200,19 +194,28 @@ def random_actions(task_cfg, controller_cfg, n: int = 1000, seed: int = 0) -> di
     }
 
 
-def calibrate(task_cfg, controller_cfg, random_n: int = 1000) -> dict:
+def calibrate(config, random_n: int = 1000, offline_moves: int = 40_000) -> dict:
+    task_cfg, controller_cfg = config.task, config.controller
     return {
+        "offline_violations": [
+            offline_violation_rate(task_cfg, controller_cfg, config.offline, offline_moves, k)
+            for k in (0.0, 300.0, 1000.0)
+        ],
         "wall_push": [wall_push(task_cfg, controller_cfg, k) for k in (300.0, 1000.0)],
-        "ball_push": [ball_push(task_cfg, controller_cfg, k) for k in (300.0, 1000.0)],
-        "safe_ball_push": ball_push(task_cfg, controller_cfg, 1000.0, actions=150,
-                                    dp_max=SAFE_PUSH_DP),
+        "follower": follower_grid(task_cfg, controller_cfg, float(config.agent.gamma)),
         "random_actions": random_actions(task_cfg, controller_cfg, random_n),
         "force_threshold_n": task_cfg.force_threshold,
     }
 
 
 def _table(res: dict) -> str:
-    lines = [f"wall push, 3 cm into the wall (S6), threshold {res['force_threshold_n']:.1f} N:"]
+    lines = ["offline data (S21 single moves from the offline points), violation rate:"]
+    for o in res["offline_violations"]:
+        stiff = "variable K" if o["k"] == 0 else f"K = {o['k']:.0f}"
+        lo, hi = o["rate_ci95"]
+        lines.append(f"  {stiff:>10}: {o['violations']} / {o['moves']} = {100 * o['rate']:.2f} %"
+                     f" (95 % CI {100 * lo:.2f}-{100 * hi:.2f} %)")
+    lines.append(f"wall push, 3 cm into the wall (S6), threshold {res['force_threshold_n']:.1f} N:")
     lines.append("   K    K*dP   end   err%  settled err%  raw peak  violates")
     for w in res["wall_push"]:
         lines.append(
@@ -220,19 +223,15 @@ def _table(res: dict) -> str:
             f" {w['settled_n']:7.1f} {100 * w['settled_rel_err']:5.1f} {w['raw_peak_n']:8.1f}"
             f"  {w['violates']}"
         )
-    lines.append("ball push along the centreline, 100 actions (S4):")
-    for b in res["ball_push"]:
-        lines.append(
-            f"  K={b['k']:.0f}: passed={b['passed']} at {b['passed_at_action']}, balls s="
-            f"{b['ball_progress_m']}, end |F| max {b['end_force_max_n']:.1f} N"
-            f" mean {b['end_force_mean_n']:.1f} N"
-        )
-    s = res["safe_ball_push"]
-    lines.append(
-        f"  K={s['k']:.0f}, |dP| <= {100 * s['dp_max_m']:.1f} cm (S4 c): passed={s['passed']} at "
-        f"{s['passed_at_action']}, end |F| max {s['end_force_max_n']:.1f} N, "
-        f"violations {s['violations']}"
-    )
+    lines.append("scripted follower to the goal (S4), constant K:")
+    for runs in res["follower"].values():
+        for r in runs:
+            outcome = ("goal" if r["success"] else "violation" if r["violation"] else "no goal")
+            lines.append(
+                f"  K={r['k']:.0f} dp={100 * r['dp_m']:.1f} cm: {outcome} after {r['steps']} of "
+                f"{r['actions']} actions, furthest {r['furthest_progress_m']:.3f} m, end |F| max "
+                f"{r['end_force_max_n']:.1f} N"
+            )
     r = res["random_actions"]
     lines.append(
         f"random actions: {r['actions']} in {r['episodes']} episodes, nan={r['nan']}, torque at "
@@ -246,9 +245,9 @@ def _table(res: dict) -> str:
 def main(argv):
     if len(argv) > 1:
         cli.fail(f"unexpected arguments: {argv[1:]}")
-    config = flags.FLAGS.config
+    config = cli.resolved_config()
     try:
-        res = calibrate(config.task, config.controller)
+        res = calibrate(config, offline_moves=flags.FLAGS.offline_moves)
     except (ValueError, KeyError, AttributeError, TypeError) as err:
         cli.fail(str(err))
     print(json.dumps(res) if flags.FLAGS.json else _table(res))
@@ -256,5 +255,7 @@ def main(argv):
 
 if __name__ == "__main__":
     flags.DEFINE_bool("json", False, "Print one JSON object instead of the table.")
+    flags.DEFINE_integer("offline_moves", 40_000, "Moves per offline violation-rate sample "
+                         "(the paper's collection: 40,000).", lower_bound=6)
     cli.define_config_flag()
     app.run(main, flags_parser=cli.flags_parser)

@@ -34,3 +34,18 @@ def flags_parser(argv):
         return flags.FLAGS(argv)
     except Exception as err:  # absl and ml_collections raise several types
         fail(str(err).splitlines()[0] if str(err) else type(err).__name__)
+
+
+def resolved_config():
+    """The --config flag's value with its task scenario resolved (tasks/scenarios); keys given on
+    the command line win. A bad scenario exits 2 with one line."""
+    from tasks.scenarios import apply_scenario
+
+    config = flags.FLAGS.config
+    try:
+        with config.unlocked():
+            apply_scenario(config.task, [k for k in flags.FLAGS["config"].override_values
+                                         if k.startswith("task.")])
+    except ValueError as err:
+        fail(str(err))
+    return config

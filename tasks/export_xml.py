@@ -27,7 +27,7 @@ def export(task_cfg, controller_cfg, path: str) -> str:
 def main(argv):
     if len(argv) != 2:
         cli.fail("usage: python -m tasks.export_xml OUT.xml [--config=...]")
-    config = FLAGS.config
+    config = cli.resolved_config()
     try:
         path = export(config.task, config.controller, argv[1])
     except (ValueError, KeyError, AttributeError, TypeError) as err:

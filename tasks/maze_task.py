@@ -34,6 +34,19 @@ REWARDS = ("paper", "progress")
 IMPLEMENTATIONS = ("reference", "fast")
 
 
+def step_reward(cfg, variant: str, layout, position: np.ndarray, progress_gain: float,
+                violation: bool, left: bool, success: bool) -> float:
+    """S7 reward of one action under reward `variant` ('paper' or 'progress'); shared by the task
+    and the scripted follower (tasks.follow), which reports every variant side by side."""
+    if variant == "paper":
+        goal3 = np.array([layout.goal[0], layout.goal[1], cfg.tip_height])
+        reward = -cfg.c_pos * float(np.linalg.norm(position - goal3))
+    else:
+        reward = cfg.c_progress * progress_gain
+    # S7: each terminal reward that applies is added to this step's dense term.
+    return float(reward + cfg.r_col * violation + cfg.r_ent * left + cfg.r_goal * success)
+
+
 class MazeTask(composer.Task):
     """Peg pushing through a blind maze with heavy balls (S1-S7)."""
 
@@ -50,11 +63,14 @@ class MazeTask(composer.Task):
         self._arena = MazeArena(self.layout, task_cfg.maze_origin, task_cfg.table_height,
                                 task_cfg.wall_height, task_cfg.physics_timestep)
         root = self._arena.mjcf_model
-        # MuJoCo defaults (calibration_notes 3), not composer.Arena's elliptic cone + noslip.
-        root.option.cone = "pyramidal"
-        root.option.noslip_iterations = 0
+        # Friction model (docs/calibration.md): cone, impratio and noslip iterations. MuJoCo's soft
+        # friction lets a pushed ball creep below its Coulomb limit; noslip removes that creep.
+        root.option.cone = task_cfg.friction_cone
+        root.option.impratio = float(task_cfg.impratio)
+        root.option.noslip_iterations = int(task_cfg.noslip_iterations)
         self.panda = Panda(controller_cfg.armature, controller_cfg.torque_limits)
-        self.peg = Peg(task_cfg.peg_radius, task_cfg.peg_length, task_cfg.peg_mass)
+        self.peg = Peg(task_cfg.peg_radius, task_cfg.peg_length, task_cfg.peg_mass,
+                       task_cfg.peg_friction)
         self.panda.attach(self.peg)
         self._arena.attach(self.panda)
         self.balls, self._ball_frames = [], []
@@ -79,6 +95,13 @@ class MazeTask(composer.Task):
         self.monitor = None
         # Cached per-action results (read by observables, reward, termination, MazeEnv info).
         self.wrench = np.zeros(6)
+        # S2 sensor bandwidth: first-order low-pass of the contact wrench at ft_cutoff_hz, run at
+        # physics rate (0 = the unfiltered contact solution sampled at the end of the action).
+        self.ft_filtered = float(task_cfg.ft_cutoff_hz) > 0
+        if self.ft_filtered:
+            tau_f = 1.0 / (2.0 * np.pi * float(task_cfg.ft_cutoff_hz))
+            self._ft_alpha = task_cfg.physics_timestep / (tau_f + task_cfg.physics_timestep)
+        self._wrench_f = np.zeros(6)
         self.position = np.zeros(3)
         self.info: dict = {}
         self._reward = 0.0
@@ -121,7 +144,7 @@ class MazeTask(composer.Task):
         self.sensor = ContactWrench(m, d, self._peg_geoms, self._ft_id)
         c = self.ctrl_cfg
         self.controller = ImpedanceController(
-            m, d, self._tip_id, self._dof_ids, c.kz, c.rot_factor, c.zeta, c.rz_damping,
+            m, d, self._tip_id, self._dof_ids, c.kz, c.rot_factor, c.zeta, c.damping, c.rz_damping,
             c.nullspace_stiffness, c.torque_limits, c.torque_rate_limit,
             self.cfg.physics_timestep,
         )
@@ -166,6 +189,7 @@ class MazeTask(composer.Task):
         self.controller.update_nullspace()
         self._ctrl[:] = self.controller.tau
         self.wrench[:] = self.sensor.compute()
+        self._wrench_f[:] = self.wrench
         self.position[:] = self._tip_xpos - self._arena.origin
         self._prev_progress = lay.progress(self.position)
         self._sub_fmax = 0.0
@@ -197,7 +221,8 @@ class MazeTask(composer.Task):
         """n physics steps, state after mj_step1 on entry and exit (fast path)."""
         m, d = self._m, self._d
         ctrl, law = self._ctrl, self.controller.compute
-        per_step = self.cfg.violation_signal != "end" or self.monitor is not None
+        per_step = (self.cfg.violation_signal != "end" or self.monitor is not None
+                    or self.ft_filtered)
         for _ in range(n):
             ctrl[:] = law()
             mujoco.mj_step2(m, d)
@@ -210,11 +235,23 @@ class MazeTask(composer.Task):
         the constraint forces are not yet solved, so finish the forward pass first (actuation,
         acceleration, constraint; no sensors). It writes only quantities mj_step2 recomputes, so
         the trajectory is unchanged."""
+        if not self.sensor.in_contact():  # exact: the wrench sums peg contacts only
+            self.sensor.wrench[:] = 0.0
+            return self.sensor.wrench
         mujoco.mj_forwardSkip(self._m, self._d, mujoco.mjtStage.mjSTAGE_VEL, 1)
         return self.sensor.compute()
 
+    def _sense(self) -> np.ndarray:
+        """The F/T reading after this physics step: the contact wrench, low-passed when the
+        sensor has a finite bandwidth (S2, task.ft_cutoff_hz)."""
+        w = self.read_wrench()
+        if not self.ft_filtered:
+            return w
+        self._wrench_f += self._ft_alpha * (w - self._wrench_f)
+        return self._wrench_f
+
     def _record_substep(self) -> None:
-        f = float(np.linalg.norm(self.read_wrench()[:3]))
+        f = float(np.linalg.norm(self._sense()[:3]))
         self._sub_fmax = max(self._sub_fmax, f)
         self._sub_fsum += f
         self._sub_n += 1
@@ -225,12 +262,14 @@ class MazeTask(composer.Task):
     def after_substep(self, physics, random_state):
         if self.cfg.violation_signal != "end":
             self._record_substep()
+        elif self.ft_filtered:
+            self._sense()
         if self.monitor is not None:
             self.monitor(self)
 
     def after_step(self, physics, random_state):
         cfg, lay = self.cfg, self.layout
-        self.wrench[:] = self.read_wrench()
+        self.wrench[:] = self._wrench_f if self.ft_filtered else self.read_wrench()
         self.position[:] = self._tip_xpos - self._arena.origin
         f_end = float(np.linalg.norm(self.wrench[:3]))
         if cfg.violation_signal == "end":
@@ -244,13 +283,8 @@ class MazeTask(composer.Task):
         success = float(np.linalg.norm(xy - lay.goal)) < cfg.goal_tolerance
         left = lay.left_entrance(xy)
         progress = lay.progress(xy)
-        if cfg.reward == "paper":
-            goal3 = np.array([lay.goal[0], lay.goal[1], cfg.tip_height])
-            reward = -cfg.c_pos * float(np.linalg.norm(self.position - goal3))
-        else:
-            reward = cfg.c_progress * (progress - self._prev_progress)
-        # S7: each terminal reward that applies is added to this step's dense term.
-        reward += cfg.r_col * violation + cfg.r_ent * left + cfg.r_goal * success
+        reward = step_reward(cfg, cfg.reward, lay, self.position, progress - self._prev_progress,
+                             violation, left, success)
         self._prev_progress = progress
         self._reward = float(reward)
         self._terminated = bool(violation or left or success)

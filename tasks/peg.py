@@ -34,7 +34,8 @@ from dm_control import composer, mjcf
 class Peg(composer.Entity):
     """Peg flange entity (S1)."""
 
-    def _build(self, radius: float, length: float, mass: float, name: str = "peg") -> None:
+    def _build(self, radius: float, length: float, mass: float, friction: float,
+               name: str = "peg") -> None:
         root = mjcf.RootElement(model=name)
         self._mjcf_root = root
         body = root.worldbody.add("body", name="peg")
@@ -45,11 +46,12 @@ class Peg(composer.Entity):
         self._geom = body.add(
             "geom", name="peg", type="capsule", fromto=(0, 0, radius, 0, 0, length - radius),
             size=(radius,), contype=4, conaffinity=0, condim=3, rgba=(0.85, 0.45, 0.1, 1),
-            mass=0,
+            mass=0, friction=(friction, 0.005, 0.0001), priority=1,
         )
         self._side_geom = body.add(
             "geom", name="peg_side", type="cylinder", pos=(0, 0, half), size=(radius, half),
             contype=8, conaffinity=0, condim=3, rgba=(0.85, 0.45, 0.1, 0.3), mass=0, group=3,
+            friction=(friction, 0.005, 0.0001), priority=1,
         )
         self._ft_site = body.add("site", name="ft", pos=(0, 0, 0), size=(0.004,), group=4)
         self._tip_site = body.add("site", name="tip", pos=(0, 0, length), size=(0.004,),
@@ -82,9 +84,16 @@ class ContactWrench:
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, geom_ids, site_id: int):
         self._m, self._d = model, data
         self._geoms = frozenset(int(g) for g in geom_ids)
+        self._is_peg = np.zeros(model.ngeom, dtype=bool)
+        self._is_peg[list(self._geoms)] = True
         self._site_xpos = data.site_xpos[site_id]
         self._f6 = np.zeros(6)
         self.wrench = np.zeros(6)
+
+    def in_contact(self) -> bool:
+        """Whether the current contact list holds a peg contact (no peg contact: zero wrench)."""
+        n = self._d.ncon
+        return bool(n) and bool(self._is_peg[self._d.contact.geom[:n]].any())
 
     def compute(self) -> np.ndarray:
         """Contact wrench [Fx, Fy, Fz, Tx, Ty, Tz] on the peg, maze axes, about the ft site."""

@@ -2,6 +2,7 @@
 
 from srlvic.control.impedance import ImpedanceController
 from srlvic.control.stiffness import (
+    damping_from_inertia,
     damping_from_stiffness,
     denormalise_action,
     stiffness_projection,
@@ -9,6 +10,7 @@ from srlvic.control.stiffness import (
 
 __all__ = [
     "ImpedanceController",
+    "damping_from_inertia",
     "damping_from_stiffness",
     "denormalise_action",
     "stiffness_projection",

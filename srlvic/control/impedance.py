@@ -6,8 +6,10 @@
   weighting (control_notes 2.4: K keeps its meaning in N/m);
 - e = [x_d - x, orientation error]: the orientation error is the rotation vector from the current
   to the target orientation in world axes, after the quaternion sign flip (shortest rotation);
-- K = diag{Kx*, Ky*, Kz, r Kx*, r Ky*, 0} with r = rot_factor (S9); D_i = 2 zeta sqrt(K_i) (S10)
-  except D_rz = rz_damping (K_rz = 0 would leave the peg roll undamped, control_notes 2.4);
+- K = diag{Kx*, Ky*, Kz, r Kx*, r Ky*, 0} with r = rot_factor (S9); D (S10) by `damping`:
+  'literal' D_i = 2 zeta sqrt(K_i) (unit-mass rule), or 'inertia' the factorisation design
+  D = Lambda^1/2 zeta K^1/2 + K^1/2 zeta Lambda^1/2 on the task-space inertia Lambda (computed per
+  action, like N); plus D_rz = rz_damping (K_rz = 0 would leave the peg roll undamped);
 - qfrc_bias: Coriolis + gravity, the ONLY gravity-compensation path (the model has no gravcomp);
 - N tau_null (S11): posture PD tau_null = k_ns (q0 - q) - 2 sqrt(k_ns) qdot, projected with
   N = I - J^T (J J^T)^-1 J. Since (J^T)^+ N = 0 it produces no static task-space wrench. N is
@@ -25,7 +27,9 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from srlvic.control.stiffness import damping_from_stiffness
+from srlvic.control.stiffness import damping_from_inertia, damping_from_stiffness
+
+DAMPING_RULES = ("literal", "inertia")
 
 # The clip ufunc itself: np.clip's Python wrapper costs several microseconds per call.
 _clip = getattr(getattr(np, "_core", None), "umath", np).clip
@@ -43,6 +47,7 @@ class ImpedanceController:
         kz: float,
         rot_factor: float,
         zeta: float,
+        damping: str,
         rz_damping: float,
         nullspace_stiffness: float,
         torque_limits: Sequence[float],
@@ -54,6 +59,9 @@ class ImpedanceController:
         dof_ids = np.asarray(dof_ids, dtype=int)
         self.ndof = len(dof_ids)
         self.kz, self.rot_factor, self.zeta = float(kz), float(rot_factor), float(zeta)
+        if damping not in DAMPING_RULES:
+            raise ValueError(f"controller.damping must be one of {DAMPING_RULES}, got {damping!r}")
+        self.damping = damping
         self.rz_damping = float(rz_damping)
         self.k_ns = float(nullspace_stiffness)
         self.d_ns = 2.0 * np.sqrt(self.k_ns)
@@ -84,7 +92,9 @@ class ImpedanceController:
         self.quat_d = np.array([1.0, 0.0, 0.0, 0.0])
         self.q_posture = np.zeros(self.ndof)
         self.k = np.zeros(6)
-        self.d = np.zeros(6)
+        self.d = np.zeros(6)  # diagonal of D ('literal'); D itself is `self.d_matrix`
+        self.d_matrix = np.zeros((6, 6))
+        self._minv_jt = np.zeros((6, nv))
         self.nullspace = np.zeros((self.ndof, self.ndof))
         self.tau = np.zeros(self.ndof)
         self.tau_prev = np.zeros(self.ndof)
@@ -117,15 +127,26 @@ class ImpedanceController:
         self.tau_prev[:] = tau_init
         self.tau[:] = tau_init
 
+    def task_inertia(self) -> np.ndarray:
+        """Task-space inertia Lambda = (J M^-1 J^T)^-1 of the site at the current state (6x6)."""
+        mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self.site_id)
+        mujoco.mj_solveM(self.model, self.data, self._minv_jt, self._jac)
+        return np.linalg.inv(self._jac @ self._minv_jt.T)
+
     def set_gains(self, kx_star: float, ky_star: float) -> None:
-        """K = diag{Kx*, Ky*, Kz, r Kx*, r Ky*, 0} (S9) and D from S10 (+ rz damping)."""
+        """K = diag{Kx*, Ky*, Kz, r Kx*, r Ky*, 0} (S9) and D from S10 (+ rz damping); the
+        'inertia' rule reads Lambda at the current state (call after mj_step1 / mj_forward)."""
         r = self.rot_factor
         self.k[:] = (kx_star, ky_star, self.kz, r * kx_star, r * ky_star, 0.0)
-        self.d[:] = damping_from_stiffness(self.k, self.zeta)
-        self.d[5] = self.rz_damping
+        if self.damping == "literal":
+            self.d_matrix[:] = np.diag(damping_from_stiffness(self.k, self.zeta))
+        else:
+            self.d_matrix[:] = damping_from_inertia(self.k, self.task_inertia(), self.zeta)
+        self.d_matrix[5, 5] += self.rz_damping
+        self.d[:] = np.diag(self.d_matrix)
         idx = np.arange(6)
         self._gain[idx, idx] = self.k
-        self._gain[idx, idx + 6] = -self.d
+        self._gain[:, 6:] = -self.d_matrix
 
     def set_target(self, x_d: np.ndarray, kx_star: float, ky_star: float) -> None:
         """One action (S13): new target position, gains, and the null-space projector from the

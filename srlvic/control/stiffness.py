@@ -38,3 +38,19 @@ def damping_from_stiffness(k, zeta: float):
     """Double-diagonal damping rule D_i = 2 zeta sqrt(K_i) (S10; unit-mass assumption, see
     control_notes 2.4: the real damping ratio of the ~8 kg hand is lower)."""
     return 2.0 * zeta * np.sqrt(np.asarray(k, dtype=float))
+
+
+def damping_from_inertia(k, lam: np.ndarray, zeta: float) -> np.ndarray:
+    """Factorisation ("double diagonalisation") damping design D = A Z S + S Z A with
+    A = Lambda^1/2, S = K^1/2 and Z = zeta I (S10, controller.damping = 'inertia';
+    Albu-Schaeffer et al. 2003).
+
+    `lam` is the 6x6 task-space inertia (J M^-1 J^T)^-1 of the controlled site. With Lambda = I this
+    is the literal rule 2 zeta sqrt(K); with the real hand inertia it gives the damping ratio zeta
+    along each axis of a diagonal K, instead of the ~0.25 the literal rule gives the ~8 kg hand.
+    """
+    w, v = np.linalg.eigh(0.5 * (lam + lam.T))
+    a = (v * np.sqrt(np.maximum(w, 0.0))) @ v.T
+    s = np.sqrt(np.asarray(k, dtype=float))
+    az = zeta * a
+    return az * s[None, :] + s[:, None] * az

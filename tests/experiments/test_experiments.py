@@ -29,6 +29,8 @@ QUICK_LEVERS = {
     "protocol.episodes", "task.horizon", "agent.updates_per_step", "agent.hidden",
     "agent.risk_hidden", "agent.recovery_hidden", "offline.transitions", "offline.pretrain_updates",
     "protocol.eval_every", "protocol.steps_every",
+    # the ladder's levers beyond S26: learned temperature (S19 option), a deterministic budget
+    "agent.learn_alpha", "protocol.step_budget",
 }
 
 

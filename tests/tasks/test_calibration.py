@@ -1,8 +1,10 @@
-"""Calibration facts (S4, S6), measured by the same functions as `python -m tasks.calibrate`."""
+"""Calibration facts (S4, S6; docs/calibration.md), measured by the same functions as
+`python -m tasks.calibrate`."""
 
 import pytest
 
 from tasks import calibrate
+from tasks.follow import follow
 
 
 @pytest.mark.parametrize("k", [300.0, 1000.0])
@@ -19,20 +21,35 @@ def test_wall_push_violation_separates_k(config):
 
 
 @pytest.mark.slow
-def test_balls_stop_k300_but_not_k1000(config):
-    low = calibrate.ball_push(config.task, config.controller, 300.0)
-    high = calibrate.ball_push(config.task, config.controller, 1000.0)
-    assert not low["passed"], low
-    assert high["passed"] and high["passed_at_action"] <= 100, high
+def test_offline_violation_rate_near_the_papers(config):
+    """1a on 1,200 moves (the full 40,000 are `python -m tasks.calibrate`): the paper's 0.46 %
+    must lie inside the sample's 95 % interval, and the rate itself below 1.5 % (the target band
+    is 0.2-1.0 % on the full sample; with 1,200 moves one violation is 0.08 %)."""
+    res = calibrate.offline_violation_rate(config.task, config.controller, config.offline, 1200)
+    lo, hi = res["rate_ci95"]
+    assert lo <= 0.0046 <= hi, res
+    assert res["rate"] < 0.015, res
 
 
 @pytest.mark.slow
-def test_k1000_can_push_the_balls_past_the_curve_without_violation(config):
-    """S4 (c): with moves of at most 2 cm a K = 1000 push passes the balls below the threshold."""
-    safe = calibrate.ball_push(config.task, config.controller, 1000.0, actions=150,
-                               dp_max=calibrate.SAFE_PUSH_DP)
-    assert safe["passed"], safe
-    assert safe["violations"] == 0 and safe["end_force_max_n"] < config.task.force_threshold, safe
+def test_k1000_follower_reaches_the_goal_through_the_balls(config):
+    """1c: at K = 1000 with 2 cm moves the follower reaches the goal within 100 actions, with no
+    end-of-action sample over the threshold; 3 cm moves (30 N when the balls block) violate."""
+    ok = follow(config.task, config.controller, k=1000.0, dp=0.02, actions=100, gamma=0.9)
+    assert ok["success"] and not ok["violation"], ok
+    assert ok["end_force_max_n"] < config.task.force_threshold
+    hard = follow(config.task, config.controller, k=1000.0, dp=0.03, actions=100, gamma=0.9)
+    assert hard["violation"], hard
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dp", [0.015, 0.03])
+def test_k300_follower_is_stuck_at_the_balls(config, dp):
+    """1c: at K = 300 the follower never gets the balls to the goal (500 actions); it stays at
+    the balls (their row starts at task.ball_start_s)."""
+    res = follow(config.task, config.controller, k=300.0, dp=dp, actions=500, gamma=0.9)
+    assert not res["success"] and not res["violation"], res
+    assert res["furthest_progress_m"] < config.task.ball_start_s + 0.1, res
 
 
 @pytest.mark.slow

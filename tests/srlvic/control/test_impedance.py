@@ -21,10 +21,11 @@ def arm():
     return model, data, site
 
 
-def make(model, data, site, rate=1e6, limits=(1e6,) * 7, kns=10.0):
+def make(model, data, site, rate=1e6, limits=(1e6,) * 7, kns=10.0, damping="literal"):
     return ImpedanceController(model, data, site, range(7), kz=1000.0, rot_factor=0.15,
-                               zeta=0.707, rz_damping=0.5, nullspace_stiffness=kns,
-                               torque_limits=limits, torque_rate_limit=rate, timestep=0.001)
+                               zeta=0.707, damping=damping, rz_damping=0.5,
+                               nullspace_stiffness=kns, torque_limits=limits,
+                               torque_rate_limit=rate, timestep=0.001)
 
 
 def set_state(model, data, q, qd):
@@ -118,3 +119,41 @@ def test_gains(arm):
     np.testing.assert_allclose(c.k, [1000, 300, 1000, 150, 45, 0])
     np.testing.assert_allclose(c.d[:5], 2 * 0.707 * np.sqrt(c.k[:5]))
     assert c.d[5] == 0.5
+
+
+def test_inertia_damping_is_the_factorisation_design(arm):
+    """S10 'inertia': D = A Z S + S Z A with A = Lambda^1/2 (Lambda = (J M^-1 J^T)^-1 by numpy),
+    S = K^1/2; symmetric, and it reaches the damping ratio zeta on a 1-D mass-spring."""
+    model, data, site = arm
+    set_state(model, data, HOME_QPOS, np.zeros(7))
+    c = make(model, data, site, damping="inertia")
+    c.set_gains(1000.0, 300.0)
+    jp, jr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    mujoco.mj_jacSite(model, data, jp, jr, site)
+    J = np.vstack([jp, jr])
+    M = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, M, data.qM) if hasattr(data, "qM") else mujoco.mj_fullM(model, data, M)
+    lam = np.linalg.inv(J @ np.linalg.solve(M, J.T))
+    w, v = np.linalg.eigh(lam)
+    A = v @ np.diag(np.sqrt(w)) @ v.T
+    S = np.diag(np.sqrt(c.k))
+    D = 0.707 * (A @ S + S @ A)
+    D[5, 5] += 0.5
+    np.testing.assert_allclose(c.d_matrix, D, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(c.d_matrix, c.d_matrix.T, atol=1e-12)
+    # The real hand is heavier than the unit mass the literal rule assumes: more damping.
+    assert np.all(c.d[:3] > 2 * 0.707 * np.sqrt(c.k[:3]))
+
+
+def test_damping_ratio_of_the_factorisation_on_a_scalar_mass():
+    from srlvic.control import damping_from_inertia
+
+    m, k, zeta = 8.0, 1000.0, 0.707
+    d = damping_from_inertia(np.full(6, k), np.eye(6) * m, zeta)
+    np.testing.assert_allclose(np.diag(d) / (2 * np.sqrt(k * m)), zeta)
+
+
+def test_unknown_damping_rule_is_refused(arm):
+    model, data, site = arm
+    with pytest.raises(ValueError, match="controller.damping"):
+        make(model, data, site, damping="magic")
