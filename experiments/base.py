@@ -37,9 +37,9 @@ def task_config() -> ml_collections.ConfigDict:
     t.peg_radius = 0.015
     t.peg_length = 0.055
     t.peg_mass = 0.3
-    # Sliding friction of the peg on the walls (the peg geoms have priority 1, so this governs
-    # every peg-wall pair; the balls share priority 1, so peg-ball pairs keep the ball's values).
-    # docs/calibration.md, D-CAL-5.
+    # Sliding friction of the peg-wall contact, set on the peg and on the wall geoms (MuJoCo takes
+    # the larger of a pair; 1.0 = MuJoCo's default). The balls have priority 1, so every pair with
+    # a ball keeps the ball's friction. docs/calibration.md, D-CAL-5.
     t.peg_friction = 0.3
     # S4: three heavy movable balls (calibration_notes 3; mass tuned by tasks.calibrate: at 0.5 kg
     # K = 300 crept past the curve at action 92, at 0.75 kg it stays stuck and K = 1000 passes).

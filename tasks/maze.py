@@ -29,6 +29,7 @@ class MazeArena(composer.Arena):
         table_height: float,
         wall_height: float,
         physics_timestep: float,
+        wall_friction: float,
         name: str = "maze",
     ) -> None:
         super()._build(name=name)
@@ -62,6 +63,7 @@ class MazeArena(composer.Arena):
                     pos=(w.center[0], w.center[1], wall_height / 2),
                     size=(w.half_length, w.half_thickness, wall_height / 2),
                     euler=(0, 0, w.yaw), rgba=(0.3, 0.35, 0.45, 1), contype=1, conaffinity=6,
+                    friction=(wall_friction, 0.005, 0.0001),
                 )
             )
         self._maze_body = maze

@@ -61,7 +61,8 @@ class MazeTask(composer.Task):
         self.layout = load_layout(task_cfg.layout, task_cfg.channel_width,
                                   task_cfg.wall_thickness, task_cfg.corner_chamfer)
         self._arena = MazeArena(self.layout, task_cfg.maze_origin, task_cfg.table_height,
-                                task_cfg.wall_height, task_cfg.physics_timestep)
+                                task_cfg.wall_height, task_cfg.physics_timestep,
+                                task_cfg.peg_friction)
         root = self._arena.mjcf_model
         # Friction model (docs/calibration.md): cone, impratio and noslip iterations. MuJoCo's soft
         # friction lets a pushed ball creep below its Coulomb limit; noslip removes that creep.

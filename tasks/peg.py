@@ -46,12 +46,12 @@ class Peg(composer.Entity):
         self._geom = body.add(
             "geom", name="peg", type="capsule", fromto=(0, 0, radius, 0, 0, length - radius),
             size=(radius,), contype=4, conaffinity=0, condim=3, rgba=(0.85, 0.45, 0.1, 1),
-            mass=0, friction=(friction, 0.005, 0.0001), priority=1,
+            mass=0, friction=(friction, 0.005, 0.0001),
         )
         self._side_geom = body.add(
             "geom", name="peg_side", type="cylinder", pos=(0, 0, half), size=(radius, half),
             contype=8, conaffinity=0, condim=3, rgba=(0.85, 0.45, 0.1, 0.3), mass=0, group=3,
-            friction=(friction, 0.005, 0.0001), priority=1,
+            friction=(friction, 0.005, 0.0001),
         )
         self._ft_site = body.add("site", name="ft", pos=(0, 0, 0), size=(0.004,), group=4)
         self._tip_site = body.add("site", name="tip", pos=(0, 0, length), size=(0.004,),

@@ -47,7 +47,7 @@ def test_unknown_scenario_names_the_choices(config):
 
 
 @pytest.mark.slow
-def test_follow_cli_resolves_the_scenario_and_reports_both_rewards():
+def test_follow_cli_resolves_the_scenario_and_reports_both_rewards(config):
     out = subprocess.run(
         [sys.executable, "-m", "tasks.follow", "--config.task.scenario=straight", "--k=1000",
          "--dp=0.03", "--actions=40", "--json"], capture_output=True, text=True, check=True)
@@ -55,8 +55,10 @@ def test_follow_cli_resolves_the_scenario_and_reports_both_rewards():
     assert res["layout"] == "straight" and res["ball_count"] == 0
     assert res["success"] and not res["violation"] and res["steps"] <= 30
     assert set(res["return"]) == set(res["discounted_return"]) == {"paper", "progress"}
-    # progress reward: centreline gain * c_progress + r_goal (no violation, no exit).
-    assert res["return"]["progress"] == pytest.approx(100 * res["progress_m"] + 1000, abs=3)
+    # progress reward: c_progress x centreline gain from the start + r_goal (no violation, exit).
+    t = config.task
+    gain = res["progress_m"] - t.start_offset
+    assert res["return"]["progress"] == pytest.approx(t.c_progress * gain + t.r_goal, abs=3)
     assert res["discounted_return"]["progress"] < res["return"]["progress"]
 
 
