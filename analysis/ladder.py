@@ -45,7 +45,11 @@ def ladder_table(episodes: pd.DataFrame, evaluation: pd.DataFrame, last: int = 5
             "test_successes": int(test["success"].sum()) if len(test) else None,
             "test_violations": int(test["violation"].sum()) if len(test) else None,
         })
-    return pd.DataFrame(rows)
+    table = pd.DataFrame(rows)
+    for col in ("first_success", "test_successes", "test_violations"):
+        if col in table:
+            table[col] = table[col].astype("Int64")
+    return table
 
 
 def target_summary(table: pd.DataFrame, last: int = 50) -> pd.DataFrame:
@@ -67,7 +71,7 @@ def _md(df: pd.DataFrame) -> str:
         cells = []
         for c in cols:
             v = r[c]
-            if v is None or (isinstance(v, float) and pd.isna(v)):
+            if v is None or v is pd.NA or (isinstance(v, float) and pd.isna(v)):
                 cells.append("-")
             elif isinstance(v, float):
                 cells.append(f"{v:.2f}")

@@ -12,11 +12,21 @@ the runs directory, so both `RUNS/<config.name>/seed_<n>/` and one extra groupin
 
 Every optional record may be missing or empty; the matching frame is then empty. Nothing here
 imports the training code, so a report can be built from copied records on any machine.
+
+The final test (S29) is read from `evaluation.csv` only (the trainer's record). Post-hoc tests of
+`python -m srlvic.evaluate` are `evaluation_<layout>_<N>ep.csv` (older runs: `evaluation_<layout>
+.csv`) and go to `evaluation_layouts` with `layout` and `episodes_per_seed` columns.
+
+A trial whose config.json cannot be read, or whose `config_hash` does not match its `config`, is
+left out and listed in `Runs.excluded` with the reason. The hash is recomputed as
+`srlvic.launch.config_hash` documents it: sha256 of the JSON of the resolved config with sorted
+keys, separators (",", ":") and no NaN (tests/srlvic/test_launch.py checks that both agree).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 import re
@@ -39,7 +49,8 @@ PROBE_COLUMNS = [
     "force_norm", "violation",
 ]
 _SEED_DIR = re.compile(r"^seed_(\d+)$")
-_LAYOUT_FILE = re.compile(r"^evaluation_(.+)\.csv$")
+_POSTHOC_FILE = re.compile(r"^evaluation_(.+)_(\d+)ep\.csv$")
+_LEGACY_LAYOUT_FILE = re.compile(r"^evaluation_(.+)\.csv$")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,6 +84,8 @@ class Runs:
     steps: pd.DataFrame
     probe: pd.DataFrame
     mazes: dict[Path, dict[str, Any]]  # trial path -> maze.json
+    # trials left out: (path, why), e.g. an unreadable config.json or a config hash mismatch
+    excluded: list[tuple[Path, str]] = dataclasses.field(default_factory=list)
 
     def label_of(self, trial: Trial) -> str:
         return self.labels[trial.path]
@@ -107,8 +120,41 @@ def _read_csv(path: Path) -> pd.DataFrame:
         return pd.DataFrame()
 
 
-def find_trials(runs_dir: str | os.PathLike) -> list[Trial]:
-    """Every trial directory under `runs_dir` (itself included), sorted by path."""
+def config_hash(config: Any) -> str:
+    """srlvic.launch.config_hash of a config as stored in config.json (plain JSON data)."""
+    text = json.dumps(config, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _config_problem(path: Path) -> str | None:
+    """Why a trial's config.json cannot be trusted, or None (also None when there is none)."""
+    file = path / "config.json"
+    if not file.exists():
+        return None
+    try:
+        with open(file) as f:
+            meta = json.load(f)
+    except (OSError, ValueError) as err:
+        return f"config.json unreadable ({' '.join(str(err).split())[:120]})"
+    if not isinstance(meta, dict) or not isinstance(meta.get("config"), dict):
+        return "config.json holds no config mapping"
+    stored = meta.get("config_hash")
+    if stored is None:
+        return None  # a record written without the launcher has no hash to compare
+    try:
+        actual = config_hash(meta["config"])
+    except (TypeError, ValueError):
+        actual = None
+    if actual != stored:
+        return (f"config_hash {str(stored)[:12]} does not match its config "
+                f"({str(actual)[:12]}): edited by hand?")
+    return None
+
+
+def find_trials(runs_dir: str | os.PathLike,
+                excluded: list[tuple[Path, str]] | None = None) -> list[Trial]:
+    """Every trial directory under `runs_dir` (itself included), sorted by path. Trials whose
+    config.json is unreadable or fails its hash are left out and appended to `excluded`."""
     root = Path(runs_dir)
     if not root.is_dir():
         return []
@@ -120,6 +166,11 @@ def find_trials(runs_dir: str | os.PathLike) -> list[Trial]:
         path = Path(dirpath)
         # A trial directory is a leaf of the layout: don't descend into checkpoints/, tb/ etc.
         dirnames[:] = []
+        problem = _config_problem(path)
+        if problem is not None:
+            if excluded is not None:
+                excluded.append((path, problem))
+            continue
         meta = _read_json(path / "config.json") or {}
         config = meta.get("config") or {}
         # The launcher writes name/seed at top level; a trial started without it only `config`.
@@ -220,7 +271,8 @@ def _config_row(trial: Trial, label: str, episodes: pd.DataFrame) -> dict[str, A
 
 def load_runs(runs_dir: str | os.PathLike) -> Runs:
     """Load every trial under `runs_dir` (see the module docstring for the labels)."""
-    trials = find_trials(runs_dir)
+    excluded: list[tuple[Path, str]] = []
+    trials = find_trials(runs_dir, excluded)
     labels = _labels(trials)
     parts: dict[str, list[pd.DataFrame]] = {
         k: [] for k in ["episodes", "evals", "evaluation", "layouts", "steps", "probe"]}
@@ -236,9 +288,11 @@ def load_runs(runs_dir: str | os.PathLike) -> Runs:
                            ("steps", "steps.csv"), ("probe", "probe.csv")]:
             parts[key].append(_tag(_read_csv(trial.path / fname), trial, label))
         for file in sorted(trial.path.glob("evaluation_*.csv")):
+            match = _POSTHOC_FILE.match(file.name) or _LEGACY_LAYOUT_FILE.match(file.name)
             frame = _tag(_read_csv(file), trial, label)
             if not frame.empty:
-                frame.insert(4, "layout", _LAYOUT_FILE.match(file.name).group(1))
+                frame.insert(4, "layout", match.group(1))
+                frame.insert(5, "episodes_per_seed", len(frame))
             parts["layouts"].append(frame)
         maze = _read_json(trial.path / "maze.json")
         if maze is not None:
@@ -251,8 +305,10 @@ def load_runs(runs_dir: str | os.PathLike) -> Runs:
         episodes=_concat(parts["episodes"], EPISODE_COLUMNS),
         evals=_concat(parts["evals"], EPISODE_COLUMNS + ["train_episode"]),
         evaluation=_concat(parts["evaluation"], EPISODE_COLUMNS),
-        evaluation_layouts=_concat(parts["layouts"], ["layout"] + EPISODE_COLUMNS),
+        evaluation_layouts=_concat(parts["layouts"],
+                                   ["layout", "episodes_per_seed"] + EPISODE_COLUMNS),
         steps=_concat(parts["steps"], STEP_COLUMNS),
         probe=_concat(parts["probe"], PROBE_COLUMNS),
         mazes=mazes,
+        excluded=excluded,
     )

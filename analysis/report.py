@@ -9,13 +9,18 @@ Reads only the records under --runs (S37) and writes, under --out:
   correlations S30) and the figures.
 
 --reward_window=100 --reward_quirk reproduces Recovery RL's reward curve (see analysis.metrics).
-Exits with status 2 and one line when --runs holds no trials or a flag is bad.
+Exits with status 2 and one line (`error: ...`) when --runs holds no usable trial, --out is not a
+writable directory, or a flag is bad. Every trial left out (unreadable config.json, config hash
+mismatch) is named in a warning line on stderr and in report.md.
 """
 
 from __future__ import annotations
 
+import errno
 import math
+import os
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -114,20 +119,53 @@ def protocol_table(runs: Runs) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def check_out_dir(out: str | Path) -> None:
+    """ValueError unless `out` is a directory we can write in, or can be created as one (probed
+    with a real temp file: permission bits do not tell for root or read-only mounts)."""
+    full = Path(os.path.abspath(out))
+    if full.exists() and not full.is_dir():
+        raise ValueError(f"--out={out}: is a file, not a directory; give a directory")
+    probe = full
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ValueError(f"--out={out}: {probe} is a file, not a directory; give another path")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".report-write-test-", dir=probe)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as err:
+        why = "read-only file system" if err.errno == errno.EROFS else (
+            err.strerror or type(err).__name__).lower()
+        raise ValueError(f"--out={out}: cannot write in {probe} ({why}); choose a writable "
+                         "directory") from None
+
+
 def build_report(runs_dir: str | Path, out_dir: str | Path, reward_quirk: bool = False,
                  reward_window: int = 1, episodes_for_traj: str = "first,middle,last",
                  traj_every: int = 5) -> Path:
     """Write the figures and report.md; returns the report's path. ValueError if no trials."""
     select_episodes([0], episodes_for_traj)  # a bad spec fails before any work
+    check_out_dir(out_dir)
     runs = load_runs(runs_dir)
     if not runs.trials:
+        if runs.excluded:
+            path, why = runs.excluded[0]
+            raise ValueError(f"no usable trial under {runs_dir}: {len(runs.excluded)} left out "
+                             f"(first: {path}: {why})")
         raise ValueError(f"no trial directories (config.json or episodes.csv) under {runs_dir}")
+    warnings = [f"{path}: {why}; left out of the tables" for path, why in runs.excluded]
+    for line in warnings:
+        print(f"warning: {line}", file=sys.stderr)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     labels = sorted(set(runs.labels.values()))
     colours = figures.palette(labels)
     md = [f"# srlvic report\n\nRuns: `{runs_dir}` — {len(runs.trials)} trials, "
           f"{len(labels)} experiments: {', '.join(labels)}.\n"]
+    if warnings:
+        md.append(f"## Warnings\n\n{len(warnings)} trial(s) left out of every table:\n\n"
+                  + "".join(f"- `{line}`\n" for line in warnings))
 
     md.append("## Protocol\n")
     md.append(markdown_table(protocol_table(runs)))
@@ -166,9 +204,11 @@ def build_report(runs_dir: str | Path, out_dir: str | Path, reward_quirk: bool =
               "actions / all actions.\n\n")
     md.append(markdown_table(metrics.final_test_table(runs.evaluation)))
     if not runs.evaluation_layouts.empty:
-        md.append("\n### Other layouts (S34)\n\n")
-        md.append(markdown_table(metrics.final_test_table(runs.evaluation_layouts,
-                                                          by=("label", "layout"))))
+        md.append("\n### Post-hoc tests, other layouts (S34)\n\n")
+        md.append("`python -m srlvic.evaluate` runs (evaluation_<layout>_<N>ep.csv); the table "
+                  "above reads only the trainer's evaluation.csv.\n\n")
+        md.append(markdown_table(metrics.final_test_table(
+            runs.evaluation_layouts, by=("label", "layout", "episodes_per_seed"))))
 
     md.append("## Training time (S32)\n")
     md.append("Hours per run (DONE summary, else the sum of its episode rows); "
@@ -216,7 +256,8 @@ def build_report(runs_dir: str | Path, out_dir: str | Path, reward_quirk: bool =
 
 
 def _fail(message: str) -> None:
-    print(f"analysis.report: {message}", file=sys.stderr)
+    """One line on stderr, exit status 2, no traceback (as srlvic.launch.fail)."""
+    print(f"error: {message}", file=sys.stderr)
     sys.exit(2)
 
 
@@ -240,6 +281,8 @@ def main(argv: list[str]) -> None:
                             traj_every=FLAGS.traj_every)
     except ValueError as e:
         _fail(str(e))
+    except OSError as e:  # e.g. the disk filled up while writing
+        _fail(f"--out={FLAGS.out}: cannot write {e.filename or ''} ({e.strerror or e})")
     print(path)
 
 

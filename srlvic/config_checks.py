@@ -99,6 +99,26 @@ def number_tuple(n: int, check: Check) -> Check:
     return _check
 
 
+def _check_layout_file(flat: dict[str, Any]) -> None:
+    """The layout file's schema (tasks.layouts.check_layout) with this config's channel geometry;
+    a broken file fails here, before any run directory exists."""
+    from tasks import layouts
+
+    name = flat.get("task.layout")
+    if not isinstance(name, str) or name not in available_layouts():
+        return  # the layout_name rule has already said what is allowed
+    geometry = [flat.get(f"task.{k}") for k in ("channel_width", "wall_thickness",
+                                                    "corner_chamfer")]
+    if not all(_is_number(v) for v in geometry):
+        return
+    path = os.path.join(layout_dir(), f"{name}.json")
+    try:
+        spec = layouts.read_layout_file(path)
+        layouts.check_layout(spec, name, *geometry)
+    except layouts.LayoutError as err:
+        raise ConfigError(f"config.task.layout={name!r}: {err}") from None
+
+
 def _listed_offline_points(layout: Any) -> int | None:
     """How many offline points (S21) the layout file lists, or None if it cannot be read."""
     path = os.path.join(layout_dir(), f"{layout}.json")
@@ -288,13 +308,49 @@ def _cross_checks(flat: dict[str, Any]) -> None:
     if batch is not None and capacity is not None and batch > capacity:
         _fail("agent.batch_size", batch, f"must be <= agent.replay_capacity={capacity!r}")
     transitions, points = flat.get("offline.transitions"), flat.get("offline.num_points")
+    if (batch is not None and transitions is not None and flat.get("agent.algorithm") ==
+            "recovery_rl" and flat.get("offline.pretrain_updates", 0) > 0 and batch > transitions):
+        _fail("agent.batch_size", batch,
+              f"must be <= offline.transitions={transitions!r}: the offline dataset supplies the "
+              "pre-training batches (S22); lower the batch or collect more")
+    supply = _most_transitions(flat)
+    if batch is not None and supply is not None and batch >= supply:
+        _fail("agent.batch_size", batch,
+              f"must be < {supply}, the most transitions training can put in the replay "
+              "(protocol.episodes x task.horizon, or the step budget): updates start only once "
+              "the replay holds more than a batch")
     if transitions is not None and points is not None and transitions < points:
         _fail("offline.transitions", transitions,
               f"must be >= offline.num_points={points!r} (S21 split)")
+    _check_layout_file(flat)
     listed = _listed_offline_points(flat.get("task.layout"))
     if points is not None and listed is not None and points != listed:
         _fail("offline.num_points", points,
               f"must be {listed}: the offline points layout {flat['task.layout']!r} lists (S21)")
+
+
+def _most_transitions(flat: dict[str, Any]) -> int | None:
+    """The most environment steps training can store: episodes x horizon, capped by the step
+    budget (no episode starts at or past it, so the last may run a whole horizon beyond)."""
+    episodes, horizon = flat.get("protocol.episodes"), flat.get("task.horizon")
+    if not (_is_int(episodes) and _is_int(horizon)):
+        return None
+    most = episodes * horizon
+    budget = flat.get("protocol.step_budget", 0)
+    if _is_int(budget) and budget > 0:
+        most = min(most, budget - 1 + horizon)
+    return most
+
+
+def validate_layout(config: ml_collections.ConfigDict | Mapping[str, Any]) -> None:
+    """The layout checks alone (name and file schema): a post-hoc test on another layout
+    (srlvic.evaluate) needs these and not the rest of a stored trial config."""
+    d = config.to_dict() if isinstance(config, ml_collections.ConfigDict) else dict(config)
+    flat = _flatten(d)
+    problem = layout_name(flat.get("task.layout"))
+    if problem:
+        _fail("task.layout", flat.get("task.layout"), problem)
+    _check_layout_file(flat)
 
 
 def validate(config: ml_collections.ConfigDict | Mapping[str, Any]) -> None:

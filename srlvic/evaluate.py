@@ -1,11 +1,13 @@
 """Final-model test of a finished trial (S29, S34): `python -m srlvic.evaluate --run=TRIAL_DIR
-[--episodes=N] [--layout=NAME]` (N defaults to the trial's protocol.final_test_episodes, 100).
+[--episodes=N] [--layout=NAME] [--overwrite]` (N defaults to the trial's
+protocol.final_test_episodes, 100; NAME to the trial's own layout).
 
 Loads the trial's config from its config.json and its final checkpoint, and runs
-`srlvic.trainer.evaluate_policy` (deterministic, gate on). On the training layout the episodes are
-the same ones as the trainer's own final test (same episode seeds), so `evaluation.csv` is
-reproduced;
-`--layout=NAME` tests generalisation on another layout and writes `evaluation_<NAME>.csv`.
+`srlvic.trainer.evaluate_policy` (deterministic, gate on) with the same episode seeds as the
+trainer's own final test. The trainer's `evaluation.csv` is the trial's record of the final test and
+is never touched: a post-hoc test writes `evaluation_<NAME>_<N>ep.csv` (the `ep` suffix keeps layout
+names that end in a number, such as shape_2, unambiguous for analysis.load). An existing file of
+that name is kept unless --overwrite is given.
 """
 
 from __future__ import annotations
@@ -21,37 +23,56 @@ from srlvic.launch import DONE_FILE, LaunchError, fail, load_trial_config, run_a
 
 def load_trial(run: str):
     """(config, agents of the final checkpoint) of a finished trial directory."""
-    from srlvic import trainer
+    from srlvic import checkpoints, trainer
 
     config = load_trial_config(run)
     if not os.path.exists(os.path.join(run, DONE_FILE)):
         raise LaunchError(
             f"--run={run}: the trial has not finished (no {DONE_FILE}); relaunch it first"
         )
-    if not os.path.isfile(os.path.join(run, trainer.CHECKPOINT)):
-        raise LaunchError(f"--run={run}: no final checkpoint {trainer.CHECKPOINT}")
-    return config, trainer.load_trained_agents(config, run)
+    try:
+        return config, trainer.load_trained_agents(config, run)
+    except checkpoints.CheckpointError as e:
+        raise LaunchError(str(e)) from None
+
+
+def output_name(layout: str, episodes: int) -> str:
+    """The file of a post-hoc test: never the trainer's evaluation.csv."""
+    return f"evaluation_{layout}_{int(episodes)}ep.csv"
+
+
+def refuse_existing(path: str, overwrite: bool) -> None:
+    """No tool silently replaces a record: an existing output needs --overwrite."""
+    if os.path.exists(path) and not overwrite:
+        raise LaunchError(f"{path} exists already; add --overwrite to replace it")
 
 
 def evaluate_run(
-    run: str, episodes: int | None, layout: str | None = None
+    run: str, episodes: int | None, layout: str | None = None, overwrite: bool = False
 ) -> tuple[str, list[dict[str, Any]]]:
-    """Runs the test and writes evaluation.csv / evaluation_<layout>.csv; returns (path, rows).
-    `episodes` None = the trial's own protocol.final_test_episodes (S29)."""
+    """Runs the test and writes evaluation_<layout>_<N>ep.csv; returns (path, rows).
+    `episodes` None = the trial's own protocol.final_test_episodes (S29); `layout` None = the
+    trial's own layout."""
     from srlvic import trainer
 
-    config, agents = load_trial(run)
+    config = load_trial_config(run)
     if episodes is None:
         episodes = int(config.protocol.final_test_episodes)
-    name = "evaluation.csv"
-    if layout and layout != config.task.layout:
+    if episodes < 1:
+        raise LaunchError(f"--run={run}: protocol.final_test_episodes=0; give --episodes=N")
+    if layout:
         config.task.layout = layout
-        name = f"evaluation_{layout}.csv"
+    try:  # the layout's schema and the trial's offline points against it, before any work
+        config_checks.validate_layout(config)
+    except config_checks.ConfigError as e:
+        raise LaunchError(f"--layout={config.task.layout}: {e}") from None
+    path = os.path.join(run, output_name(config.task.layout, episodes))
+    refuse_existing(path, overwrite)
+    _, agents = load_trial(run)
     env = trainer.make_env(config, trainer.eval_env_seed(int(config.seed)))
     # The same episode seeds as the trainer's own final test.
     rows = trainer.evaluate_policy(config, agents, env, episodes,
                                    seed_base=trainer.FINAL_TEST_SEED_BASE)
-    path = os.path.join(run, name)
     records.write_csv_atomic(path, rows, records.EVALUATION_COLUMNS)
     return path, rows
 
@@ -63,6 +84,7 @@ def _define_flags() -> None:
     flags.DEFINE_integer("episodes", None,
                          "Test episodes (default: the trial's protocol.final_test_episodes, S29).")
     flags.DEFINE_string("layout", None, "Another layout (tasks/layouts/<NAME>.json) to test on.")
+    flags.DEFINE_boolean("overwrite", False, "Replace an existing evaluation_<NAME>_<N>ep.csv.")
 
 
 def main(argv: Sequence[str]) -> None:
@@ -78,7 +100,7 @@ def main(argv: Sequence[str]) -> None:
     if FLAGS.layout is not None and FLAGS.layout not in config_checks.available_layouts():
         fail(f"--layout={FLAGS.layout!r}: " + config_checks.layout_name(FLAGS.layout))
     try:
-        path, rows = evaluate_run(FLAGS.run, FLAGS.episodes, FLAGS.layout)
+        path, rows = evaluate_run(FLAGS.run, FLAGS.episodes, FLAGS.layout, FLAGS.overwrite)
     except LaunchError as e:
         fail(str(e))
     n = len(rows)

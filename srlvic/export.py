@@ -1,5 +1,5 @@
 """Export of the trained task policy for deployment:
-`python -m srlvic.export --run=TRIAL_DIR --out=FILE`.
+`python -m srlvic.export --run=TRIAL_DIR --out=FILE [--overwrite]`.
 
 Writes a TorchScript module FILE whose `forward(obs)` maps RAW observations (B, 9) or (9,) -- the
 environment's units, the scaling of S19 happens inside -- to the deterministic action (tanh of the
@@ -7,6 +7,7 @@ actor's mean) in [-1, 1]^4, and whose `physical(obs)` returns the same action de
 [Kx, Ky, dPx, dPy] in N/m and m (S14; a constant-stiffness experiment, S25, returns its K). The
 observation/action contract is written beside it as FILE.json and embedded as the TorchScript extra
 file `contract.json`. The safety gate is not part of the export: this is the task policy alone.
+An existing FILE or FILE.json (perhaps a record of a trial) is only replaced with --overwrite.
 """
 
 from __future__ import annotations
@@ -91,8 +92,11 @@ def contract(config) -> dict[str, Any]:
     }
 
 
-def export_run(run: str, out: str) -> dict[str, Any]:
-    from srlvic.evaluate import load_trial
+def export_run(run: str, out: str, overwrite: bool = False) -> dict[str, Any]:
+    from srlvic.evaluate import load_trial, refuse_existing
+
+    for path in (out, out + ".json"):
+        refuse_existing(path, overwrite)
 
     config, agents = load_trial(run)
     a, t = config.agent, config.task
@@ -115,6 +119,7 @@ def _define_flags() -> None:
 
     flags.DEFINE_string("run", None, "Trial directory (DIR/<config.name>/seed_<n>/).")
     flags.DEFINE_string("out", None, "TorchScript file to write (the contract goes to OUT.json).")
+    flags.DEFINE_boolean("overwrite", False, "Replace an existing OUT and OUT.json.")
 
 
 def main(argv: Sequence[str]) -> None:
@@ -130,7 +135,7 @@ def main(argv: Sequence[str]) -> None:
     if os.path.isdir(FLAGS.out):
         fail(f"--out={FLAGS.out}: is a directory (give a file name)")
     try:
-        export_run(FLAGS.run, FLAGS.out)
+        export_run(FLAGS.run, FLAGS.out, FLAGS.overwrite)
     except LaunchError as e:
         fail(str(e))
     print(f"{FLAGS.out}: TorchScript task policy; contract in {FLAGS.out}.json", file=sys.stderr)

@@ -9,16 +9,22 @@ One trial = one seed of one experiment in `DIR/<config.name>/seed_<n>/`, run by
 per worker) or through submitit (Slurm, or `submitit_local` for tests). Every value is validated
 before anything is created; a bad one exits with status 2 and one line on stderr naming the field.
 Relaunching is safe: finished trials (DONE marker) are skipped, interrupted ones resume, and a trial
-directory whose config hash differs is refused.
+directory whose config hash differs is refused. A running trial holds TRIAL/LOCK (srlvic.lock): a
+second launcher on it exits 2 naming the holder, a lock left by a killed process is taken over.
+Before any work the workdir must be a writable directory and every trial to resume must have a
+usable checkpoint. With --progress each trial gets a tqdm bar plus lines for its stages (offline
+collection, pre-training, final test, probe); every trial ends with one summary line.
 """
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -149,8 +155,36 @@ def _tuples(value: Any) -> Any:
     return value
 
 
+def check_writable_dir(path: str, flag: str) -> None:
+    """LaunchError unless `path` is a directory we can write in, or can be created as one.
+
+    Probes with a real temp file in `path` or its nearest existing ancestor (permission bits do not
+    tell for root, read-only mounts or sysfs); nothing is left behind.
+    """
+    full = os.path.abspath(path)
+    if os.path.exists(full) and not os.path.isdir(full):
+        raise LaunchError(f"{flag}={path}: is a file, not a directory; give a directory "
+                          "(it is created if missing)")
+    probe = full
+    while not os.path.exists(probe):
+        probe = os.path.dirname(probe)
+    if not os.path.isdir(probe):
+        raise LaunchError(f"{flag}={path}: {probe} is a file, not a directory; give another path")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".srlvic-write-test-", dir=probe)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as e:
+        why = "read-only file system" if e.errno == errno.EROFS else (
+            e.strerror or type(e).__name__).lower()
+        raise LaunchError(f"{flag}={path}: cannot write in {probe} ({why}); choose a writable "
+                          "directory") from None
+
+
 def trial_state(path: str, config: ml_collections.ConfigDict) -> str:
     """'new', 'done' or 'resume'; raises LaunchError if the directory holds another config (S36)."""
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise LaunchError(f"{path}: is a file where the trial directory belongs; move it away")
     if not os.path.isdir(path):
         return "new"
     record_path = os.path.join(path, CONFIG_FILE)
@@ -237,33 +271,69 @@ def prepare_trial(config: ml_collections.ConfigDict, path: str) -> None:
         write_json_atomic(record_path, run_record(config))
 
 
+def check_resumable(path: str) -> None:
+    """LaunchError if a trial to resume is held by a live process or has no usable checkpoint."""
+    from srlvic import checkpoints, lock, trainer
+
+    try:
+        lock.check(path)
+        trainer.check_resumable(path)
+    except (lock.LockError, checkpoints.CheckpointError) as e:
+        raise LaunchError(str(e)) from None
+
+
 def run_one(
     config_data: dict[str, Any],
     path: str,
     progress: Callable[[Mapping[str, Any]], None] | None = None,
+    on_stage: Callable[[str, dict], None] | None = None,
 ) -> dict[str, Any]:
-    """Runs (or resumes) one trial; importable, so pool and submitit workers can call it."""
+    """Runs (or resumes) one trial under its lock; importable, so pool and submitit workers can
+    call it. Returns the trainer's summary plus `trial_dir`, `run_wall_s` (this run, offline stage
+    and probe included) and `offline_wall_s` (when this run did the offline stage)."""
     import logging
 
     from srlvic import trainer
+    from srlvic.lock import TrialLock
 
+    start = time.perf_counter()
     config = ml_collections.ConfigDict(_tuples(config_data))
-    prepare_trial(config, path)
+    stage = on_stage or (lambda name, info: None)
+    offline_s: list[float] = []
+
+    def staged(name: str, info: dict) -> None:
+        if name == "offline_done":
+            offline_s.append(float(info["seconds"]))
+        stage(name, info)
+
+    def warn(message: str) -> None:
+        if on_stage is not None:
+            on_stage("warning", {"message": message})
+        else:
+            print(f"warning: {message}", file=sys.stderr, flush=True)
+
     # The trainer logs to the trial's log.txt; keep the console for the progress bars.
     logging.getLogger("srlvic").propagate = False
-    summary = dict(trainer.run_trial(config, path, progress=progress) or {})
-    if summary.get("stopped"):
-        return summary
-    # S30: the safety-critic probe belongs to every finished Recovery RL trial (probe.csv, Fig. 9).
-    if (config.agent.algorithm == "recovery_rl" and int(config.protocol.probe_actions) > 0
-            and not os.path.exists(os.path.join(path, "probe.csv"))):
-        from srlvic.probe import probe_run
+    with TrialLock(path, warn=warn):
+        prepare_trial(config, path)
+        summary = dict(trainer.run_trial(config, path, progress=progress, on_stage=staged) or {})
+        # S30: the safety-critic probe belongs to every finished Recovery RL trial (probe.csv).
+        if (not summary.get("stopped") and config.agent.algorithm == "recovery_rl"
+                and int(config.protocol.probe_actions) > 0
+                and not os.path.exists(os.path.join(path, "probe.csv"))):
+            from srlvic.probe import probe_run
 
-        probe_run(path)
+            stage("probe", {"actions": int(config.protocol.probe_actions)})
+            probe_run(path)
+    summary.update(trial_dir=path, run_wall_s=time.perf_counter() - start)
+    if offline_s:
+        summary["offline_wall_s"] = offline_s[0]
     return summary
 
 
-def ensure_offline_dataset(config: ml_collections.ConfigDict, path: str) -> None:
+def ensure_offline_dataset(
+    config: ml_collections.ConfigDict, path: str, show_progress: bool = False
+) -> None:
     """Collects the trial's offline dataset (S21) once, before a batch fans out.
 
     Every trial of a batch shares one collection config, so without this each worker would collect
@@ -282,7 +352,24 @@ def ensure_offline_dataset(config: ml_collections.ConfigDict, path: str) -> None
         return
     print(f"[{config.name}] collecting the offline dataset once for the batch: {npz}",
           file=sys.stderr)
-    offline.load_or_collect(config, dataset_dir, lambda seed: trainer.make_env(config, seed))
+    from tqdm import tqdm
+
+    start = time.perf_counter()
+    bar = tqdm(total=int(config.offline.transitions), desc=f"{config.name} offline data",
+               unit="tr", dynamic_ncols=True, leave=True, disable=not show_progress)
+
+    def advance(done: int, total: int) -> None:
+        bar.n = done
+        bar.refresh()
+
+    try:
+        _, meta = offline.load_or_collect(config, dataset_dir,
+                                          lambda seed: trainer.make_env(config, seed), advance)
+    finally:
+        bar.close()
+    print(f"[{config.name}] offline dataset: {meta['transitions']} transitions, "
+          f"{meta['violations']} violations in {format_duration(time.perf_counter() - start)}",
+          file=sys.stderr)
 
 
 # Set in each pool worker by _init_worker: the queue the worker reports its progress on.
@@ -300,16 +387,39 @@ def _init_worker(queue, threads: int) -> None:
 def _pool_task(config_data: dict[str, Any], path: str, seed: int) -> dict[str, Any]:
     def report(counters: Mapping[str, Any]) -> None:
         if _QUEUE is not None:
-            _QUEUE.put((seed, dict(counters)))
+            _QUEUE.put((seed, "episode", dict(counters)))
 
-    return run_one(config_data, path, progress=report)
+    def stage(name: str, info: dict) -> None:
+        if _QUEUE is not None:
+            _QUEUE.put((seed, "stage", (name, dict(info))))
+
+    quiet_library_logs()
+    return run_one(config_data, path, progress=report, on_stage=stage)
 
 
 def _submitit_task(config_data: dict[str, Any], path: str) -> dict[str, Any]:
     import torch
 
     torch.set_num_threads(int(config_data["agent"]["torch_threads"]))
+    quiet_library_logs()
     return run_one(config_data, path)
+
+
+def quiet_library_logs() -> None:
+    """absl (dm_control, MuJoCo) INFO lines would land inside the progress bars: warnings only,
+    unless the user asked for a verbosity (absl's --verbosity / -v)."""
+    import logging
+
+    from absl import flags
+    from absl import logging as absl_logging
+
+    try:
+        asked = flags.FLAGS["verbosity"].present
+    except KeyError:
+        asked = False
+    if not asked:
+        absl_logging.set_verbosity(absl_logging.WARNING)
+        logging.getLogger("absl").setLevel(logging.WARNING)
 
 
 # ----------------------------------------------------------------------------- ways to run a batch
@@ -336,12 +446,71 @@ def _update_bar(bar, counters: Mapping[str, Any]) -> None:
     bar.set_postfix(_progress_text(counters), refresh=True)
 
 
+def format_duration(seconds: float) -> str:
+    """Rounded for people: '42 s', '3 min 05 s', '2 h 07 min'."""
+    s = int(round(float(seconds)))
+    if s < 60:
+        return f"{s} s"
+    if s < 3600:
+        return f"{s // 60} min {s % 60:02d} s"
+    return f"{s // 3600} h {s % 3600 // 60:02d} min"
+
+
+class TrialView:
+    """The console view of one trial: its tqdm bar and one line per stage (S38 progress)."""
+
+    def __init__(self, config: ml_collections.ConfigDict, position: int, enabled: bool):
+        self.bar = _bar(config, position, enabled)
+        self.enabled = enabled
+        self.label = f"[{config.name}] seed {config.seed}"
+
+    def line(self, text: str) -> None:
+        if self.enabled:
+            from tqdm import tqdm
+
+            tqdm.write(f"{self.label}: {text}", file=sys.stderr)
+
+    def episode(self, counters: Mapping[str, Any]) -> None:
+        _update_bar(self.bar, counters)
+
+    def stage(self, name: str, info: Mapping[str, Any]) -> None:
+        if name == "warning":  # shown with or without --progress
+            from tqdm import tqdm
+
+            tqdm.write(f"warning: {self.label}: {info['message']}", file=sys.stderr)
+        elif name == "offline":
+            self.line(f"offline stage: loading the cached dataset {info['path']}" if info["cached"]
+                      else f"offline stage: collecting {info['transitions']} transitions (S21)")
+        elif name in ("collect", "pretrain"):
+            what = "collecting" if name == "collect" else "pre-training"
+            if name == "pretrain" and info["done"] == 0:
+                self.line(f"pre-training Q_risk and the recovery policy: {info['total']} "
+                          "updates (S22)")
+            self.bar.set_postfix_str(f"{what} {info['done']}/{info['total']}", refresh=True)
+        elif name == "offline_done":
+            self.line(f"offline stage done: {info['transitions']} transitions, "
+                      f"{info['violations']} violations, {info['pretrain_updates']} pre-training "
+                      f"updates in {format_duration(info['seconds'])}")
+        elif name == "train":
+            if info["episode"]:
+                self.line(f"training resumes at episode {info['episode']}/{info['episodes']}")
+            self.bar.n = min(int(info["episode"]), self.bar.total)
+            self.bar.set_postfix_str("training", refresh=True)
+        elif name == "final_test" and info["episodes"]:
+            self.line(f"final test: {info['episodes']} deterministic episodes (S29)")
+        elif name == "probe":
+            self.line(f"safety-critic probe: {info['actions']} actions (S30)")
+
+    def close(self) -> None:
+        self.bar.close()
+
+
 def run_inline(config: ml_collections.ConfigDict, path: str, show_progress: bool) -> dict[str, Any]:
-    bar = _bar(config, 0, show_progress)
+    view = TrialView(config, 0, show_progress)
     try:
-        return run_one(config_dict(config), path, progress=lambda c: _update_bar(bar, c))
+        return run_one(config_dict(config), path, progress=view.episode, on_stage=view.stage)
     finally:
-        bar.close()
+        view.close()
 
 
 def run_pool(
@@ -355,7 +524,15 @@ def run_pool(
     ctx = mp.get_context("spawn")
     q = ctx.Queue()
     threads = int(trials[0][0].agent.torch_threads)
-    bars = {cfg.seed: _bar(cfg, i, show_progress) for i, (cfg, _) in enumerate(trials)}
+    views = {cfg.seed: TrialView(cfg, i, show_progress) for i, (cfg, _) in enumerate(trials)}
+
+    def dispatch(item) -> None:
+        seed, kind, payload = item
+        if kind == "episode":
+            views[seed].episode(payload)
+        else:
+            views[seed].stage(*payload)
+
     results: dict[int, dict[str, Any] | BaseException] = {}
     os.environ.setdefault("OMP_NUM_THREADS", str(threads))  # inherited by the spawned workers
     try:
@@ -368,8 +545,7 @@ def run_pool(
             pending = set(futures)
             while pending:
                 try:
-                    seed, counters = q.get(timeout=0.5)
-                    _update_bar(bars[seed], counters)
+                    dispatch(q.get(timeout=0.5))
                 except queue_module.Empty:
                     pass
                 for fut in [f for f in pending if f.done()]:
@@ -381,13 +557,12 @@ def run_pool(
                         results[seed] = e
             while True:  # counters still in the queue after the last result
                 try:
-                    seed, counters = q.get_nowait()
-                    _update_bar(bars[seed], counters)
+                    dispatch(q.get_nowait())
                 except queue_module.Empty:
                     break
     finally:
-        for bar in bars.values():
-            bar.close()
+        for view in views.values():
+            view.close()
     return results
 
 
@@ -422,21 +597,36 @@ def run_submitit(
               "resume or skip", file=sys.stderr)
         return None
     results: dict[int, dict[str, Any] | BaseException] = {}
+    paths = {cfg.seed: path for cfg, path in trials}
     for seed, job in jobs.items():
         try:
             results[seed] = job.result()
         except BaseException as e:
             results[seed] = e
-        print(f"[{trials[0][0].name}] seed {seed}: {_summary_line(results[seed])}", file=sys.stderr)
+        print(f"[{trials[0][0].name}] seed {seed}: {summary_line(results[seed], paths[seed])}",
+              file=sys.stderr)
     return results
 
 
-def _summary_line(result: dict[str, Any] | BaseException) -> str:
+def summary_line(result: dict[str, Any] | BaseException, path: str) -> str:
+    """The last word on one trial: its directory, successes, violations, the final test and the
+    wall time of this run (offline stage included), rounded."""
     if isinstance(result, BaseException):
-        return f"FAILED: {type(result).__name__}: {str(result).strip().splitlines()[-1:] or ''}"
-    keys = ("episodes", "successes", "violations", "recovery_steps", "wall_time_s", "status")
-    shown = {k: result[k] for k in keys if k in result}
-    return "done " + " ".join(f"{k}={v}" for k, v in (shown or result).items())
+        return f"FAILED in {path}: {type(result).__name__}: {_last_line(str(result))}"
+    parts = [f"done in {result.get('trial_dir', path)}"]
+    if "episodes" in result:
+        parts.append(f"{result['episodes']} episodes, {result.get('successes', '?')} successes, "
+                     f"{result.get('violations', '?')} violations")
+    test = result.get("final_test")
+    if isinstance(test, Mapping) and test.get("episodes"):
+        parts.append(f"final test {test['successes']}/{test['episodes']} successes, "
+                     f"{test['violations']} violations")
+    wall = result.get("run_wall_s", result.get("wall_time_s"))
+    if wall is not None:
+        offline = result.get("offline_wall_s")
+        parts.append(f"wall {format_duration(wall)}" + (
+            f" (offline stage {format_duration(offline)})" if offline is not None else ""))
+    return "; ".join(parts)
 
 
 # ----------------------------------------------------------------------------- command line
@@ -556,6 +746,7 @@ def _resolve(argv: Sequence[str]):
         raise LaunchError(f"--slurm_time_min={FLAGS.slurm_time_min}: must be >= 1")
     if FLAGS.slurm_cpus < 1:
         raise LaunchError(f"--slurm_cpus={FLAGS.slurm_cpus}: must be >= 1")
+    check_writable_dir(FLAGS.workdir, "--workdir")
     try:
         config_checks.validate(config)
         resolve_scenario(config, FLAGS["config"].override_values)
@@ -569,7 +760,10 @@ def _resolve(argv: Sequence[str]):
     for seed in seeds:
         cfg = with_seed(config, seed)
         path = trial_dir(FLAGS.workdir, cfg)
-        trials.append((cfg, path, trial_state(path, cfg)))
+        state = trial_state(path, cfg)
+        if state == "resume":
+            check_resumable(path)
+        trials.append((cfg, path, state))
     return config, trials
 
 
@@ -594,10 +788,16 @@ def main(argv: Sequence[str]) -> None:
         return
     start = time.time()
     if len(to_run) == 1 and FLAGS.launcher == "local" and FLAGS.seeds is None:
+        from srlvic.checkpoints import CheckpointError
+        from srlvic.lock import LockError
+
         cfg, path = to_run[0]
-        results = {cfg.seed: run_inline(cfg, path, FLAGS.progress)}
+        try:
+            results = {cfg.seed: run_inline(cfg, path, FLAGS.progress)}
+        except (LockError, CheckpointError) as e:  # lost a race since the checks in _resolve
+            fail(str(e))
     elif FLAGS.launcher == "local":
-        ensure_offline_dataset(*to_run[0])
+        ensure_offline_dataset(*to_run[0], show_progress=FLAGS.progress)
         workers = FLAGS.workers or min(os.cpu_count() or 1, len(to_run))
         results = run_pool(to_run, min(workers, len(to_run)), FLAGS.progress)
     else:
@@ -610,11 +810,13 @@ def main(argv: Sequence[str]) -> None:
         if results is None:
             return
     failed = [seed for seed, r in results.items() if isinstance(r, BaseException)]
+    if len(to_run) > 1:
+        print(f"[{config.name}] {len(to_run)} trials in {format_duration(time.time() - start)}: "
+              f"{len(to_run) - len(failed)} done, {len(failed)} failed", file=sys.stderr)
     if FLAGS.launcher == "local":  # run_submitit reports each job as it finishes
-        for cfg, _ in to_run:
-            print(f"[{cfg.name}] seed {cfg.seed}: {_summary_line(results[cfg.seed])}",
+        for cfg, path in to_run:  # last: one summary line per trial
+            print(f"[{cfg.name}] seed {cfg.seed}: {summary_line(results[cfg.seed], path)}",
                   file=sys.stderr)
-    print(f"[{config.name}] {len(to_run)} trial(s) in {time.time() - start:.1f} s", file=sys.stderr)
     if failed:
         sys.exit(1)
 
@@ -623,8 +825,12 @@ def run_app(define_flags, main) -> None:
     """Defines a tool's flags and runs its absl `main` with the one-line error parser (S38)."""
     from absl import app
 
+    def quiet_main(argv: Sequence[str]) -> None:
+        quiet_library_logs()
+        main(argv)
+
     define_flags()
-    app.run(main, flags_parser=parse_flags)
+    app.run(quiet_main, flags_parser=parse_flags)
 
 
 def run() -> None:

@@ -78,11 +78,15 @@ def random_move(rng: np.random.Generator) -> np.ndarray:
     return np.array([k[0], k[1], size * np.cos(angle), size * np.sin(angle)], dtype=np.float64)
 
 
-def collect(env, offline_cfg, rng: np.random.Generator) -> dict[str, np.ndarray]:
+def collect(
+    env, offline_cfg, rng: np.random.Generator,
+    on_progress: Callable[[int, int], None] | None = None,
+) -> dict[str, np.ndarray]:
     """Runs the scripted collection of S21 on `env` and returns the transition arrays.
 
     `mask` = 1 - terminated (violation, goal or entrance); a move that ends the episode (or hits
-    the horizon) is followed by the next reset.
+    the horizon) is followed by the next reset. `on_progress(done, total)` is called about every
+    2 % of the transitions and at the end (console progress only; it draws no random numbers).
     """
     points = np.asarray(env.layout.offline_points(int(offline_cfg.num_points)), dtype=np.float64)
     counts = split_counts(int(offline_cfg.transitions), len(points))
@@ -90,6 +94,8 @@ def collect(env, offline_cfg, rng: np.random.Generator) -> dict[str, np.ndarray]
     noise = float(offline_cfg.point_noise)
     out: dict[str, list] = {k: [] for k in DATASET_FIELDS}
     point_index: list[int] = []
+    total = int(sum(counts))
+    report_every = max(total // 50, 1)
     for i, (point, count) in enumerate(zip(points, counts, strict=True)):
         done = 0
         while done < count:
@@ -104,9 +110,13 @@ def collect(env, offline_cfg, rng: np.random.Generator) -> dict[str, np.ndarray]
                 out["mask"].append(0.0 if terminated else 1.0)
                 point_index.append(i)
                 done += 1
+                if on_progress is not None and len(point_index) % report_every == 0:
+                    on_progress(len(point_index), total)
                 obs = next_obs
                 if terminated or truncated:
                     break
+    if on_progress is not None and len(point_index) % report_every != 0:
+        on_progress(len(point_index), total)
     data = {k: np.asarray(v, dtype=np.float32) for k, v in out.items()}
     data["point"] = np.asarray(point_index, dtype=np.int16)
     return data
@@ -132,14 +142,15 @@ def load_dataset(path: str | os.PathLike) -> dict[str, np.ndarray]:
 
 
 def load_or_collect(
-    config, dataset_dir: str | os.PathLike, make_env: Callable[[int], Any]
+    config, dataset_dir: str | os.PathLike, make_env: Callable[[int], Any],
+    on_progress: Callable[[int, int], None] | None = None,
 ) -> tuple[dict[str, np.ndarray], dict]:
     """The cached dataset for `config`'s collection config, collected (and cached) if missing.
 
     Concurrency: two workers that miss the cache at once both collect the (identical, seeded)
     dataset and both rename a complete temp file onto the same name; the last rename wins and no
     reader sees a partial file. The sidecar is written after the npz, and a dataset counts as
-    cached only when both exist.
+    cached only when both exist. `on_progress(done, total)` follows a collection (see `collect`).
     """
     digest = collection_hash(config)
     npz, sidecar = dataset_paths(dataset_dir, digest)
@@ -151,7 +162,7 @@ def load_or_collect(
     rng = np.random.default_rng(int(config.offline.seed))
     env = make_env(int(config.offline.seed))
     try:
-        data = collect(env, config.offline, rng)
+        data = collect(env, config.offline, rng, on_progress)
     finally:
         close = getattr(env, "close", None)
         if close is not None:

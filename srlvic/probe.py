@@ -1,4 +1,4 @@
-"""Safety-critic probe (S30, paper Fig. 9): `python -m srlvic.probe --run=TRIAL_DIR`.
+"""Safety-critic probe (S30, paper Fig. 9): `python -m srlvic.probe --run=TRIAL_DIR [--overwrite]`.
 
 `protocol.probe_actions` single random actions, each from a reset to a random start point (one of
 the layout's offline points plus uniform `protocol.probe_noise`), with a random direction, move size
@@ -6,7 +6,8 @@ and stiffness (the scripted move of S21). For each: the trained critic's risk of
 start observation's wrench (max over the twin heads, as the gate judges it) and what the action then
 did (|F| at the end of the action, violation). Writes probe.csv:
 probe, start_x, start_y, kx, ky, dpx, dpy, k_norm, dp_norm, risk, force_norm, violation
-(m, N/m, N; kx, ky are the commanded stiffness before the projection of S12).
+(m, N/m, N; kx, ky are the commanded stiffness before the projection of S12). The launcher writes
+probe.csv after training; an existing probe.csv is only replaced with --overwrite.
 """
 
 from __future__ import annotations
@@ -73,11 +74,15 @@ def probe_rows(
     return rows
 
 
-def probe_run(run: str, n: int | None = None) -> tuple[str, list[dict[str, Any]]]:
+def probe_run(
+    run: str, n: int | None = None, overwrite: bool = False
+) -> tuple[str, list[dict[str, Any]]]:
     """Probes a finished trial's safety critic and writes probe.csv; returns (path, rows)."""
     from srlvic import trainer
-    from srlvic.evaluate import load_trial
+    from srlvic.evaluate import load_trial, refuse_existing
 
+    path = os.path.join(run, PROBE_CSV)
+    refuse_existing(path, overwrite)
     config, agents = load_trial(run)
     if agents.safety_critic is None:
         raise LaunchError(
@@ -89,7 +94,6 @@ def probe_run(run: str, n: int | None = None) -> tuple[str, list[dict[str, Any]]
     rng = np.random.default_rng(trainer.derived_seed(seed, _PROBE, 1))
     n = int(config.protocol.probe_actions) if n is None else int(n)
     rows = probe_rows(config, agents.safety_critic, env, n, rng)
-    path = os.path.join(run, PROBE_CSV)
     records.write_csv_atomic(path, rows, PROBE_COLUMNS)
     return path, rows
 
@@ -101,6 +105,7 @@ def _define_flags() -> None:
     flags.DEFINE_integer(
         "actions", None, "Probe actions (default: the trial's protocol.probe_actions)."
     )
+    flags.DEFINE_boolean("overwrite", False, "Replace an existing probe.csv.")
 
 
 def main(argv: Sequence[str]) -> None:
@@ -114,7 +119,7 @@ def main(argv: Sequence[str]) -> None:
     if FLAGS.actions is not None and FLAGS.actions < 1:
         fail(f"--actions={FLAGS.actions}: must be an integer >= 1")
     try:
-        path, rows = probe_run(FLAGS.run, FLAGS.actions)
+        path, rows = probe_run(FLAGS.run, FLAGS.actions, FLAGS.overwrite)
     except LaunchError as e:
         fail(str(e))
     viol = sum(r["violation"] for r in rows)

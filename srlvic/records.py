@@ -48,11 +48,15 @@ def _file_mode() -> int:
 _FILE_MODE = _file_mode()
 
 
-def write_atomic(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> None:
+def write_atomic(
+    path: str | os.PathLike, write: Callable[[IO[bytes]], None],
+    before_replace: Callable[[], None] | None = None,
+) -> None:
     """Calls `write(file)` on a temp file beside `path`, fsyncs it and renames it onto `path`.
 
     Two processes writing the same path each use their own temp file; the last rename wins and
-    neither can leave a partial file behind.
+    neither can leave a partial file behind. `before_replace()` runs once the temp file is complete
+    (the checkpoint rotation latest -> previous, srlvic.checkpoints).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -63,6 +67,8 @@ def write_atomic(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) ->
             write(f)
             f.flush()
             os.fsync(f.fileno())
+        if before_replace is not None:
+            before_replace()
         os.replace(tmp, path)
     except BaseException:
         try:

@@ -26,6 +26,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -35,7 +36,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from srlvic import offline, records
+from srlvic import checkpoints, offline, records
 from srlvic.agents import build, update_risk
 from srlvic.gate import make_gate
 from srlvic.obs import WRENCH_DIM, ObsScaler
@@ -45,7 +46,7 @@ log = logging.getLogger(__name__)
 
 OBS_DIM = 9
 ACT_DIM = 4
-CHECKPOINT = "checkpoints/latest.pt"
+CHECKPOINT = "checkpoints/latest.pt"  # and checkpoints/previous.pt, the one before (checkpoints)
 DONE = "DONE"
 CHECKPOINT_VERSION = 1
 
@@ -147,13 +148,19 @@ class TrainState:
 
 
 def save_checkpoint(path: str | os.PathLike, state: TrainState) -> None:
-    """torch.save into a temp file beside `path`, then os.replace (never a half-written file)."""
-    sd = state.state_dict()
-    records.write_atomic(path, lambda f: torch.save(sd, f))
+    """Atomic save of `state` as `path` (latest.pt); the old one becomes previous.pt."""
+    checkpoints.save(path, state.state_dict())
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict:
-    return torch.load(path, map_location="cpu", weights_only=False)
+    """One checkpoint file (weights_only load); checkpoints.DamagedCheckpoint if unusable."""
+    return checkpoints.read(path)
+
+
+def warn(message: str) -> None:
+    """A warning for the trial's log.txt and, as one line, for the console."""
+    log.warning(message)
+    print(f"warning: {message}", file=sys.stderr, flush=True)
 
 
 # -- episodes -------------------------------------------------------------------------------------
@@ -253,11 +260,56 @@ def evaluate_policy(
     return rows
 
 
+def _unrecoverable_records(trial_dir: Path) -> checkpoints.CheckpointError | None:
+    """Episodes on record but no checkpoint at all: starting over would replace those records."""
+    recorded = len(records.read_csv_rows(trial_dir / records.EPISODES_CSV))
+    if recorded and not checkpoints.existing(trial_dir / CHECKPOINT):
+        return checkpoints.CheckpointError(
+            f"{trial_dir}: {recorded} episodes recorded but no checkpoint in "
+            f"{trial_dir / 'checkpoints'}; delete the trial directory {trial_dir} to restart it")
+    return None
+
+
+def check_resumable(trial_dir: str | os.PathLike) -> None:
+    """What `run_trial` would refuse on resuming `trial_dir`, checked without changing anything
+    (the launcher runs it before any work): checkpoints.CheckpointError with the one line."""
+    trial_dir = Path(trial_dir)
+    checkpoints.check(trial_dir / CHECKPOINT)
+    problem = _unrecoverable_records(trial_dir)
+    if problem is not None:
+        raise problem
+
+
 def load_trained_agents(config, trial_dir: str | os.PathLike):
-    """The learners of a trial's latest checkpoint (the final one once the trial is DONE)."""
+    """The learners of a trial's final checkpoint (latest.pt, or previous.pt if latest is damaged
+    and previous holds the same final state). checkpoints.CheckpointError if there is none."""
     agents = build(config.agent, obs_dim=OBS_DIM, wrench_dim=WRENCH_DIM, act_dim=ACT_DIM,
                    seed=derived_seed(int(config.seed), _AGENTS))
-    agents.load_state_dict(load_checkpoint(Path(trial_dir) / CHECKPOINT)["agents"])
+    trial_dir = Path(trial_dir)
+    final = None
+    if (trial_dir / DONE).exists():
+        import json
+
+        try:
+            final = json.loads((trial_dir / DONE).read_text()).get("episodes")
+        except (OSError, ValueError, AttributeError):
+            final = None
+
+    def accept(state: dict) -> str | None:
+        episode = state["counters"].get("episode")
+        if final is not None and episode != final:
+            return f"holds episode {episode}, not the final {final}"
+        return None
+
+    restored = checkpoints.restore(
+        trial_dir / CHECKPOINT, lambda state: agents.load_state_dict(state["agents"]),
+        lambda msg: print(f"warning: {msg}", file=sys.stderr, flush=True), accept=accept,
+        what_to_do="the final model is lost; delete the trial directory and rerun the trial",
+        set_aside=False,
+    )
+    if restored is None:
+        raise checkpoints.CheckpointError(
+            f"{trial_dir}: no checkpoint in {trial_dir / 'checkpoints'} (not a finished trial?)")
     return agents
 
 
@@ -294,12 +346,29 @@ def _counts(c: Counters) -> dict[str, Any]:
     }
 
 
-def _offline_stage(config, trial_dir: Path, state: TrainState) -> None:
+Stage = Callable[[str, dict], None]
+
+
+def _offline_stage(config, trial_dir: Path, state: TrainState, on_stage: Stage) -> None:
     """S21 + S22: load (or collect) the cached dataset into the constraint buffer and pre-train."""
-    data, meta = offline.load_or_collect(
-        config, dataset_dir(config, trial_dir), lambda s: make_env(config, s)
-    )
     a = config.agent
+    updates = int(config.offline.pretrain_updates)
+    if updates > 0 and int(a.batch_size) > int(config.offline.transitions):
+        # Checked before the (long) collection; config_checks refuses this config already.
+        raise ValueError(
+            f"config.agent.batch_size={a.batch_size}: must be <= offline.transitions="
+            f"{config.offline.transitions} (the pre-training batches come from the offline data)"
+        )
+    t0 = time.perf_counter()
+    directory = dataset_dir(config, trial_dir)
+    npz, sidecar = offline.dataset_paths(directory, offline.collection_hash(config))
+    cached = npz.exists() and sidecar.exists()
+    total = int(config.offline.transitions)
+    on_stage("offline", {"cached": cached, "transitions": total, "path": str(npz)})
+    data, meta = offline.load_or_collect(
+        config, directory, lambda s: make_env(config, s),
+        on_progress=lambda done, n: on_stage("collect", {"done": done, "total": n}),
+    )
     scaler = ObsScaler(a.force_scale, a.torque_scale, a.position_scale)
     state.constraint_buffer.extend({
         "obs": scaler(data["obs"]), "act": data["action"], "cost": data["cost"],
@@ -310,32 +379,46 @@ def _offline_stage(config, trial_dir: Path, state: TrainState) -> None:
     log.info("offline: %d transitions, %d violations (dataset %s)", meta["transitions"],
              meta["violations"], meta["hash"])
     pre_rows = []
-    if int(config.offline.pretrain_updates) > 0:
+    if updates > 0:
         if not state.constraint_buffer.can_sample(int(a.batch_size)):
             raise ValueError(
                 f"offline dataset has {meta['transitions']} transitions: too few for batches of "
                 f"{a.batch_size}; raise offline.transitions"
             )
+        on_stage("pretrain", {"done": 0, "total": updates})
         pre_rows = offline.pretrain(
-            state.agents, state.constraint_buffer, int(config.offline.pretrain_updates),
+            state.agents, state.constraint_buffer, updates,
             int(a.batch_size), int(config.offline.log_every), state.batch_rng,
+            on_log=lambda row: on_stage("pretrain", {"done": row["update"], "total": updates}),
         )
         log.info("pre-training: %d updates, final q_risk_loss %.4g recovery_loss %.4g",
                  config.offline.pretrain_updates, pre_rows[-1]["q_risk_loss"],
                  pre_rows[-1]["recovery_loss"])
     records.write_csv_atomic(trial_dir / records.PRETRAIN_CSV, pre_rows, records.PRETRAIN_COLUMNS)
+    on_stage("offline_done", {"transitions": int(meta["transitions"]),
+                              "violations": int(meta["violations"]),
+                              "pretrain_updates": updates, "seconds": time.perf_counter() - t0})
+
+
+def _no_stage(name: str, info: dict) -> None:
+    pass
 
 
 def run_trial(
     config, trial_dir: str | os.PathLike, progress: Callable[[dict], None] | None = None,
-    stop_after_episodes: int | None = None,
+    stop_after_episodes: int | None = None, on_stage: Stage | None = None,
 ) -> dict:
     """Runs (or resumes) the trial of `config.seed` in `trial_dir` and returns its summary.
 
     - A finished trial (DONE present) is not rerun: its summary is returned.
-    - A trial with `checkpoints/latest.pt` resumes from it; the records are truncated to the
-      checkpoint's episode first, so the resumed records equal an uninterrupted run's.
+    - A trial with a checkpoint resumes from the newest usable one (latest.pt, else previous.pt,
+      a damaged file named in a warning); the records are truncated to the checkpoint's episode
+      first, so the resumed records equal an uninterrupted run's. checkpoints.CheckpointError if
+      there are checkpoints (or recorded episodes) but none is usable.
     - `progress(counters)` is called after every training episode (after any checkpoint).
+    - `on_stage(name, info)` reports the stages for the console: 'offline' (start), 'collect'
+      and 'pretrain' ({done, total}), 'offline_done', 'train', 'final_test' ({episodes}), and
+      'warning' ({message}, e.g. a damaged checkpoint skipped; also in log.txt).
     - `stop_after_episodes` stops (checkpoint written, no final test, no DONE) once that many
       training episodes are done; the summary then has `stopped: True`.
     - `protocol.step_budget > 0` ends training before the first episode that would start at or
@@ -365,21 +448,35 @@ def run_trial(
         records.write_json_atomic(trial_dir / "maze.json", env.layout.as_dict())
         scaler = ObsScaler(a.force_scale, a.torque_scale, a.position_scale)
 
+        stage = on_stage or _no_stage
+
+        def warn_here(message: str) -> None:  # log.txt, and the console through the launcher
+            if on_stage is None:
+                warn(message)
+            else:
+                log.warning(message)
+                on_stage("warning", {"message": message})
+
         state = TrainState(config)
         recs = records.TrialRecords(trial_dir)
         ckpt_path = trial_dir / CHECKPOINT
-        if ckpt_path.exists():
-            state.load_state_dict(load_checkpoint(ckpt_path))
+        restored = checkpoints.restore(ckpt_path, state.load_state_dict, warn_here)
+        if restored is not None:
             recs.load()
             recs.truncate(state.counters.episode)
-            log.info("resumed from %s at episode %d (global step %d)", ckpt_path,
+            log.info("resumed from %s at episode %d (global step %d)", restored[0],
                      state.counters.episode, state.counters.global_step)
         else:
+            problem = _unrecoverable_records(trial_dir)
+            if problem is not None:
+                raise problem
             log.info("trial %s seed %d: %d episodes", config.name, seed, total)
             recs.write_all()
             if state.recovery:
-                _offline_stage(config, trial_dir, state)
+                _offline_stage(config, trial_dir, state, stage)
             save_checkpoint(ckpt_path, state)
+        saved_at = state.counters.episode  # the episode the newest checkpoint holds
+        stage("train", {"episode": state.counters.episode, "episodes": total})
         c = state.counters
         scalar_log = records.ScalarLog(trial_dir / "tb", purge_step=c.global_step or None)
         agents, gate = state.agents, state.gate
@@ -462,6 +559,7 @@ def run_trial(
             if int(proto.checkpoint_every) > 0 and c.episode % int(proto.checkpoint_every) == 0:
                 scalar_log.flush()
                 save_checkpoint(ckpt_path, state)
+                saved_at = c.episode
             log.info("episode %d: steps %d return %.1f success %d violation %d entrance %d "
                      "recovery %d progress %.3f", ep, row["steps"], row["return"], row["success"],
                      row["violation"], row["left_entrance"], row["recovery_steps"],
@@ -471,12 +569,14 @@ def run_trial(
             if stop_after_episodes is not None and c.episode >= stop_after_episodes:
                 stopped = c.episode < total
                 break
-        save_checkpoint(ckpt_path, state)
+        if saved_at != c.episode:  # else the same state again: previous.pt would equal latest.pt
+            save_checkpoint(ckpt_path, state)
         scalar_log.flush()
         if stopped:
             return {"stopped": True, **_counts(c), "wall_time_s": c.wall_time_s}
 
         # S29: the final test.
+        stage("final_test", {"episodes": int(proto.final_test_episodes)})
         t0 = time.perf_counter()
         final_rows = evaluate_policy(config, agents, eval_env, int(proto.final_test_episodes),
                                      seed_base=FINAL_TEST_SEED_BASE, gate=gate)

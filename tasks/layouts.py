@@ -9,6 +9,11 @@ A layout file `tasks/layouts/<name>.json` holds:
 - `offline_points_s`: arc lengths of the S21 offline start points (along the centreline, at the
   turns and near the balls);
 - `extra_walls`: optional short wall segments `{"from": [x, y], "to": [x, y]}` ("complex", S34).
+- `name` (the file's stem) and an optional `description`; no other key.
+
+`check_layout` is the schema: the keys above and no others, straights > 0 alternating with left /
+right turns, offline points and the goal (the end of the centreline) inside the maze. The config
+validation (srlvic/config_checks.py) runs it before any work, and `load_layout` runs it too.
 
 `Layout` turns that data plus the channel geometry (width, wall thickness, outer-corner chamfer, all
 from the task config) into box walls, and answers geometric questions: `progress(xy)` (arc length of
@@ -19,12 +24,22 @@ Everything is in the maze frame (metres), z up.
 from __future__ import annotations
 
 import json
+import math
 import pathlib
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 LAYOUT_DIR = pathlib.Path(__file__).parent / "layouts"
+LAYOUT_KEYS = ("name", "description", "heading", "segments", "offline_points_s", "extra_walls")
+REQUIRED_KEYS = ("name", "heading", "segments")
+# Spacing of the centreline samples that must lie in the free channel (m).
+_SAMPLE_STEP = 0.005
+
+
+class LayoutError(ValueError):
+    """A layout file that cannot be used; str() is the one-line message for the user."""
 
 
 def available_layouts() -> list[str]:
@@ -237,12 +252,124 @@ class Layout:
         }
 
 
+def read_layout_file(path: str | pathlib.Path) -> dict:
+    """The parsed JSON of a layout file; LayoutError naming the file and what is wrong."""
+    path = pathlib.Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise LayoutError(f"layout file {path}: unreadable ({err.strerror or err})") from None
+    try:
+        return json.loads(text)
+    except ValueError as err:
+        where = f" at line {err.lineno} column {err.colno}" if hasattr(err, "lineno") else ""
+        msg = getattr(err, "msg", str(err))
+        raise LayoutError(f"layout file {path}: broken JSON ({msg}{where}); fix the file") from None
+
+
+def _finite(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _xy(v: Any) -> bool:
+    return isinstance(v, list) and len(v) == 2 and all(_finite(x) for x in v)
+
+
+def _inside_wall(lay: Layout, p: np.ndarray) -> int | None:
+    """Index of a wall box that contains the point p, else None."""
+    for k, w in enumerate(lay.walls):
+        c, yaw = np.asarray(w.center), w.yaw
+        rel = p - c
+        along = rel[0] * math.cos(yaw) + rel[1] * math.sin(yaw)
+        across = -rel[0] * math.sin(yaw) + rel[1] * math.cos(yaw)
+        if abs(along) < w.half_length and abs(across) < w.half_thickness:
+            return k
+    return None
+
+
+def check_layout(
+    spec: Any, name: str, channel_width: float, wall_thickness: float, corner_chamfer: float
+) -> None:
+    """S3 schema of a layout (module docstring); LayoutError with one line for the first problem."""
+    where = f"layout {name!r} (tasks/layouts/{name}.json)"
+
+    def bad(problem: str) -> None:
+        raise LayoutError(f"{where}: {problem}; fix the file")
+
+    if not isinstance(spec, dict):
+        bad("must be a JSON object")
+    unknown = sorted(set(spec) - set(LAYOUT_KEYS))
+    if unknown:
+        bad(f"unknown key(s) {', '.join(map(repr, unknown))} (allowed: {', '.join(LAYOUT_KEYS)})")
+    missing = [k for k in REQUIRED_KEYS if k not in spec]
+    if missing:
+        bad(f"missing key(s) {', '.join(map(repr, missing))}")
+    if spec["name"] != name:
+        bad(f"name={spec['name']!r} must be the file's name {name!r}")
+    if not isinstance(spec.get("description", ""), str):
+        bad("description must be a string")
+    heading = spec["heading"]
+    if not _xy(heading) or math.hypot(*heading) == 0:
+        bad(f"heading={heading!r} must be a non-zero direction [x, y]")
+    segments = spec["segments"]
+    if not isinstance(segments, list) or not segments:
+        bad("segments must be a non-empty list of {\"straight\": m} and {\"turn\": ...} items")
+    for i, seg in enumerate(segments):
+        if not isinstance(seg, dict) or len(seg) != 1 or next(iter(seg)) not in (
+                "straight", "turn"):
+            bad(f"segments[{i}]={seg!r} must be {{\"straight\": length_m}} or "
+                f"{{\"turn\": \"left\" | \"right\"}}")
+        kind, value = next(iter(seg.items()))
+        if kind == "straight" and not (_finite(value) and value > 0):
+            bad(f"segments[{i}].straight={value!r} must be a length in m > 0")
+        if kind == "turn" and value not in ("left", "right"):
+            bad(f"segments[{i}].turn={value!r} must be 'left' or 'right'")
+        # A turn needs a straight on both sides (the walls are mitred between two straights).
+        expected = "straight" if i % 2 == 0 else "turn"
+        if kind != expected:
+            bad(f"segments[{i}] must be a {expected}: straights and turns alternate, starting "
+                "and ending with a straight")
+    if "turn" in segments[-1]:
+        bad("the last segment must be a straight")
+    length = sum(float(seg["straight"]) for seg in segments if "straight" in seg)
+    points = spec.get("offline_points_s", [])
+    if not isinstance(points, list) or not all(_finite(s) for s in points):
+        bad("offline_points_s must be a list of arc lengths in m")
+    for s in points:
+        if not 0 < s < length:
+            bad(f"offline point {s!r} lies outside the maze: arc lengths must be in "
+                f"(0, {length:.4g}) m")
+    walls = spec.get("extra_walls", [])
+    if not isinstance(walls, list):
+        bad("extra_walls must be a list of {\"from\": [x, y], \"to\": [x, y]}")
+    for i, w in enumerate(walls):
+        if not isinstance(w, dict) or set(w) != {"from", "to"} or not (
+                _xy(w["from"]) and _xy(w["to"])) or w["from"] == w["to"]:
+            bad(f"extra_walls[{i}]={w!r} must be {{\"from\": [x, y], \"to\": [x, y]}}, "
+                "two distinct points")
+    lay = Layout(spec, channel_width, wall_thickness, corner_chamfer)
+    # The goal (S5: the end of the centreline) must lie inside the maze: in front of the entrance
+    # line (else the entrance termination fires first) and in free channel, as the whole
+    # centreline must (a channel that runs back across itself puts walls on it).
+    goal = lay.goal
+    if float(np.dot(goal - lay.entrance, lay.entrance_dir)) <= 0:
+        bad(f"goal {np.round(goal, 4).tolist()} is not inside the maze (behind the entrance)")
+    hit = _inside_wall(lay, goal)
+    if hit is not None:
+        bad(f"goal {np.round(goal, 4).tolist()} is not inside the maze (wall {hit} covers it)")
+    for s in np.arange(0.0, lay.length, _SAMPLE_STEP):
+        p = lay.point_at(float(s))
+        if lay.left_entrance(p) or _inside_wall(lay, p) is not None:
+            bad(f"the channel is blocked or runs back across itself at s={s:.3f} m "
+                f"({np.round(p, 4).tolist()})")
+
+
 def load_layout(
     name: str, channel_width: float, wall_thickness: float, corner_chamfer: float
 ) -> Layout:
     path = LAYOUT_DIR / f"{name}.json"
     if not path.exists():
         raise ValueError(f"unknown layout {name!r}; available: {', '.join(available_layouts())}")
-    with open(path) as f:
-        spec = json.load(f)
+    spec = read_layout_file(path)
+    check_layout(spec, name, channel_width, wall_thickness, corner_chamfer)
     return Layout(spec, channel_width, wall_thickness, corner_chamfer)

@@ -3,6 +3,7 @@ no traceback and no run directory. Needs no environment: every case fails before
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -121,3 +122,110 @@ def test_constant_stiffness_in_range_is_valid():
     config = srl_vic.get_config("smoke")
     config.task.constant_stiffness = 300.0
     config_checks.validate(config)
+
+
+# ------------------------------------------------------------------- issue 11: files and sizes
+@pytest.fixture()
+def layout_file():
+    """Writes tasks/layouts/<unique>.json (the validator lists layouts from disk) and removes it."""
+    import uuid
+
+    from tasks.layouts import LAYOUT_DIR
+
+    written = []
+
+    def write(text_or_spec) -> str:
+        name = f"zz_test_{uuid.uuid4().hex[:8]}"
+        path = LAYOUT_DIR / f"{name}.json"
+        if isinstance(text_or_spec, dict):
+            text_or_spec = json.dumps(dict(text_or_spec, name=name))
+        path.write_text(text_or_spec)
+        written.append(path)
+        return name
+
+    yield write
+    for path in written:
+        path.unlink(missing_ok=True)
+
+
+def _one_line_exit_2(result, *words):
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    for word in words:
+        assert word in lines[0], lines[0]
+    assert "Traceback" not in result.stderr
+
+
+SHAPE_1 = {
+    "heading": [0.0, 1.0], "offline_points_s": [0.08, 0.18, 0.24, 0.44, 0.52, 0.62],
+    "segments": [{"straight": 0.2735}, {"turn": "right"}, {"straight": 0.15}, {"turn": "left"},
+                 {"straight": 0.28}],
+}
+
+
+@pytest.mark.parametrize(
+    "content,words",
+    [
+        ('{"heading": [0, 1], "segments": [', ["broken JSON", "line 1"]),
+        (dict(SHAPE_1, segments=[{"straight": 0.3}, {"turn": "back"}, {"straight": 0.3}]),
+         ["turn='back'"]),
+        (dict(SHAPE_1, segments=[{"straight": -0.7}]), ["straight=-0.7"]),
+        (dict(SHAPE_1, walls=[]), ["unknown key(s) 'walls'"]),
+    ],
+    ids=["broken-json", "unknown-turn", "negative-straight", "unknown-key"],
+)
+def test_bad_layout_file_one_line_exit_2_no_dir(tmp_path, layout_file, content, words):
+    name = layout_file(content)
+    result = _launch(tmp_path, f"--config.task.layout={name}")
+    _one_line_exit_2(result, "task.layout", name, *words)
+    assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize(
+    "arg,words",
+    [
+        ("--config.agent.batch_size=5000", ["agent.batch_size=5000", "offline.transitions=2000"]),
+        # smoke: 3 episodes x 20 actions = 60 transitions at most in the replay
+        ("--config.agent.batch_size=60", ["agent.batch_size=60", "must be < 60"]),
+    ],
+)
+def test_batch_larger_than_the_data_can_supply(tmp_path, arg, words):
+    _one_line_exit_2(_launch(tmp_path, arg), *words)
+    assert not (tmp_path / "runs").exists()
+
+
+def _launch_in(workdir, *args: str) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "srlvic.launch", f"--workdir={workdir}", f"--config={SMOKE}"]
+    return subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=60, cwd=ROOT)
+
+
+def test_workdir_that_is_a_file(tmp_path):
+    file = tmp_path / "runs.txt"
+    file.write_text("not a directory\n")
+    _one_line_exit_2(_launch_in(file), "--workdir", "is a file")
+    _one_line_exit_2(_launch_in(file / "sub"), "--workdir", "is a file, not a directory")
+    assert file.read_text() == "not a directory\n"
+
+
+def test_workdir_not_writable(tmp_path):
+    if os.geteuid() != 0:  # permission bits stop everyone but root
+        locked = tmp_path / "locked"
+        locked.mkdir(mode=0o500)
+        _one_line_exit_2(_launch_in(locked / "runs"), "--workdir", "cannot write")
+    # sysfs refuses new entries even to root; a read-only mount reads the same (EROFS).
+    if not os.path.isdir("/sys") or os.access("/sys", os.W_OK) and _can_create("/sys"):
+        pytest.skip("no unwritable directory to try on this machine")
+    _one_line_exit_2(_launch_in("/sys/srlvic-runs"), "--workdir", "cannot write in /sys")
+
+
+def _can_create(directory: str) -> bool:
+    import tempfile
+
+    try:
+        fd, path = tempfile.mkstemp(dir=directory)
+    except OSError:
+        return False
+    os.close(fd)
+    os.unlink(path)
+    return True

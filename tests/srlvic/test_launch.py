@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -171,3 +172,114 @@ def test_interrupted_trial_resumes_to_the_same_records(tmp_path, pool_batch, dat
         resumed, uninterrupted = _rows(trial / name), _rows(reference / name)
         assert _without_wall_time(resumed) == _without_wall_time(uninterrupted), name
     assert (trial / "steps.csv").read_text() == (reference / "steps.csv").read_text()
+
+
+# ----------------------------------------------------------------------------- issue 11
+def test_analysis_hashes_config_json_like_the_launcher(tmp_path):
+    """analysis.load re-implements config_hash (it may not import srlvic): both must agree."""
+    from analysis.load import config_hash as analysis_hash
+
+    config = launch.with_seed(srl_vic.get_config("quick"), 1)
+    launch.prepare_trial(config, str(tmp_path))
+    record = json.loads((tmp_path / "config.json").read_text())
+    assert analysis_hash(record["config"]) == record["config_hash"] == launch.config_hash(config)
+
+
+def _unfinished_trial(tmp_path):
+    config = srl_vic.get_config("smoke")
+    trial = tmp_path / "runs" / config.name / "seed_0"
+    launch.prepare_trial(config, str(trial))
+    return trial
+
+
+def _launch_cli(workdir, *args: str) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "srlvic.launch", f"--config={SMOKE}", f"--workdir={workdir}",
+           *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
+
+
+def _one_error_line(result) -> str:
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    return lines[0]
+
+
+def test_no_usable_checkpoint_exits_2_before_any_work(tmp_path):
+    trial = _unfinished_trial(tmp_path)
+    (trial / "checkpoints").mkdir()
+    (trial / "checkpoints" / "latest.pt").write_bytes(b"PK\x03\x04 truncated")
+    (trial / "checkpoints" / "previous.pt").write_bytes(b"")
+    before = sorted(os.listdir(trial))
+    line = _one_error_line(_launch_cli(tmp_path / "runs"))
+    assert "no usable checkpoint" in line and "latest.pt" in line and "previous.pt" in line
+    assert f"delete the trial directory {trial}" in line
+    assert sorted(os.listdir(trial)) == before
+
+
+def test_records_without_a_checkpoint_are_not_replaced(tmp_path):
+    trial = _unfinished_trial(tmp_path)
+    episodes = trial / "episodes.csv"
+    episodes.write_text("seed,episode\n0,0\n")
+    line = _one_error_line(_launch_cli(tmp_path / "runs"))
+    assert "1 episodes recorded but no checkpoint" in line
+    assert episodes.read_text() == "seed,episode\n0,0\n"
+
+
+ABSL_LINE = re.compile(r"^[IWEF]\d{4} \d\d:\d\d:\d\d")
+
+
+def _lines(text: str) -> list[str]:
+    return [ln.strip() for ln in re.split(r"[\r\n]", text) if ln.strip()]
+
+
+@pytest.mark.slow
+def test_second_launcher_refused_killed_one_taken_over_and_resumed(tmp_path, pool_batch,
+                                                                   dataset_dir):
+    """A runs the trial (with progress output); B on the same trial exits 2 naming A; A is killed
+    (its LOCK stays); C takes the stale lock over and resumes to the uninterrupted records."""
+    import signal
+
+    trial = tmp_path / "srl_vic-smoke" / "seed_0"
+    cmd = [sys.executable, "-m", "srlvic.launch", f"--config={SMOKE}", f"--workdir={tmp_path}",
+           f"--config.offline.dataset_dir={dataset_dir}", "--progress"]
+    a_log = tmp_path / "a.stderr"  # a file, not a pipe: A must never block on a full pipe
+    with open(a_log, "w") as err:
+        a = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, cwd=ROOT)
+    try:
+        deadline = time.time() + 300
+        # previous.pt appears with the 2nd checkpoint, the one after the first episode.
+        while not (trial / "checkpoints" / "previous.pt").exists():
+            assert a.poll() is None and time.time() < deadline, "A ended before its 1st episode"
+            time.sleep(0.05)
+        os.kill(a.pid, signal.SIGSTOP)  # alive but paused: it keeps holding the lock
+        assert not (trial / "DONE").exists()
+        b = _launch(tmp_path, dataset_dir, timeout=120)
+        line = _one_error_line(b)
+        assert f"pid {a.pid} on " in line and str(trial) in line
+    finally:
+        a.kill()
+        a.wait(timeout=60)
+    a_err = a_log.read_text()
+    assert (trial / "LOCK").exists()  # left behind by the killed process
+    c = subprocess.run(cmd, capture_output=True, text=True, timeout=400, cwd=ROOT)
+    assert c.returncode == 0, c.stderr[-3000:]
+    assert not (trial / "LOCK").exists()
+    a_lines, c_lines = _lines(a_err), _lines(c.stderr)
+    assert not [ln for ln in a_lines + c_lines if ABSL_LINE.match(ln)]  # no library INFO lines
+    for words in ["offline stage: loading the cached dataset", "pre-training Q_risk",
+                  "offline stage done: 2000 transitions"]:
+        assert any(words in ln for ln in a_lines), words
+    assert sum("took over the stale lock" in ln and f"pid {a.pid}" in ln for ln in c_lines) == 1
+    for words in ["training resumes at episode", "final test: 2 deterministic episodes",
+                  "safety-critic probe: 5 actions"]:
+        assert any(words in ln for ln in c_lines), words
+    last = c_lines[-1]
+    assert last.startswith(f"[srl_vic-smoke] seed 0: done in {trial}; 3 episodes, "), last
+    assert re.search(r"final test \d/2 successes, \d violations; wall \d+ (s|min)", last), last
+    reference = pool_batch / "srl_vic-smoke" / "seed_0"
+    for name in ("episodes.csv", "evals.csv", "evaluation.csv"):
+        assert _without_wall_time(_rows(trial / name)) == _without_wall_time(
+            _rows(reference / name)), name
+    for name in ("steps.csv", "probe.csv"):
+        assert (trial / name).read_text() == (reference / name).read_text(), name

@@ -28,22 +28,33 @@ def _assert_same(a, b):
         pd.testing.assert_frame_equal(a[name], b[name], check_exact=True, obj=name)
 
 
+def _config(datasets):
+    c = smoke_config(datasets, episodes=6)
+    c.protocol.checkpoint_every = 2
+    c.protocol.steps_every = 1
+    c.protocol.eval_every = 1
+    c.task.horizon = 15
+    c.agent.warmup_steps = 5
+    c.agent.batch_size = 8
+    return c
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    """(datasets dir, trial dir, summary) of one uninterrupted 6-episode run."""
+    root = tmp_path_factory.mktemp("resume")
+    datasets = root / "datasets"
+    full = root / "full" / "seed_3"
+    return datasets, full, trainer.run_trial(_config(datasets), full)
+
+
 @pytest.mark.slow
-def test_same_seed_same_records_and_resume_equals_uninterrupted(tmp_path):
-    datasets = tmp_path / "datasets"
+def test_same_seed_same_records_and_resume_equals_uninterrupted(tmp_path, uninterrupted):
+    datasets, full, summary_full = uninterrupted
 
     def config():
-        c = smoke_config(datasets, episodes=6)
-        c.protocol.checkpoint_every = 2
-        c.protocol.steps_every = 1
-        c.protocol.eval_every = 1
-        c.task.horizon = 15
-        c.agent.warmup_steps = 5
-        c.agent.batch_size = 8
-        return c
+        return _config(datasets)
 
-    full = tmp_path / "full" / "seed_3"
-    summary_full = trainer.run_trial(config(), full)
     again = tmp_path / "again" / "seed_3"
     summary_again = trainer.run_trial(config(), again)
     _assert_same(_records(full), _records(again))
@@ -74,3 +85,34 @@ def test_same_seed_same_records_and_resume_equals_uninterrupted(tmp_path):
     for k in ("episodes", "global_steps", "updates", "risk_updates", "successes", "violations",
               "recovery_steps", "final_test"):
         assert summary_resumed[k] == summary_full[k], k
+    # The last two checkpoints are kept: the end (6) and the clean stop before it (5).
+    assert [trainer.load_checkpoint(resumed / "checkpoints" / f)["counters"]["episode"]
+            for f in ("latest.pt", "previous.pt")] == [6, 5]
+
+
+@pytest.mark.slow
+def test_damaged_latest_checkpoint_resumes_from_previous(tmp_path, uninterrupted, capsys):
+    """Killed after episode 5: latest.pt holds episode 4, previous.pt episode 2. latest.pt is then
+    damaged; the resume names it in one warning, replays from episode 2 and still ends with the
+    uninterrupted records."""
+    datasets, full, summary_full = uninterrupted
+
+    def kill_after_5(counters):
+        if counters["episodes"] == 5:
+            raise Killed
+
+    trial = tmp_path / "damaged" / "seed_3"
+    with pytest.raises(Killed):
+        trainer.run_trial(_config(datasets), trial, progress=kill_after_5)
+    latest = trial / trainer.CHECKPOINT
+    assert trainer.load_checkpoint(latest)["counters"]["episode"] == 4
+    assert trainer.load_checkpoint(latest.with_name("previous.pt"))["counters"]["episode"] == 2
+    latest.write_bytes(latest.read_bytes()[:1000])
+    capsys.readouterr()
+    summary = trainer.run_trial(_config(datasets), trial)
+    warnings = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("warning:")]
+    assert len(warnings) == 1 and "latest.pt" in warnings[0] and "previous.pt" in warnings[0]
+    assert "latest.pt is unusable" in (trial / "log.txt").read_text()
+    _assert_same(_records(full), _records(trial))
+    for k in ("episodes", "global_steps", "updates", "successes", "violations", "final_test"):
+        assert summary[k] == summary_full[k], k

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -13,6 +14,7 @@ import pytest
 import torch
 
 from srlvic import launch
+from tests.srlvic.test_config_checks import SHAPE_1, layout_file  # noqa: F401 (a fixture)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SMOKE = os.path.join(ROOT, "experiments", "srl_vic.py") + ":smoke"
@@ -57,20 +59,60 @@ def _close(a: list[dict[str, str]], b: list[dict[str, str]]) -> None:
                 assert ra[k] == rb[k], k
 
 
-def test_evaluate_reproduces_the_final_test(trial):
-    before = _without_wall_time(_rows(trial / "evaluation.csv"))
+def _one_error_line(result) -> str:
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    return lines[0]
+
+
+def test_evaluate_reproduces_the_final_test_in_a_file_of_its_own(trial):
+    final = trial / "evaluation.csv"
+    record, mtime = final.read_bytes(), final.stat().st_mtime_ns
+    before = _without_wall_time(_rows(final))
     # No --episodes: the trial's own protocol.final_test_episodes, so the whole test is redone.
     result = _tool("srlvic.evaluate", f"--run={trial}")
     assert result.returncode == 0, result.stderr[-3000:]
-    assert len(before) == 2 and f"{len(before)} episodes" in result.stderr
-    _close(_without_wall_time(_rows(trial / "evaluation.csv")), before)
+    posthoc = trial / "evaluation_shape_1_2ep.csv"  # the trial's own layout, 2 episodes
+    assert len(before) == 2 and f"{posthoc}: 2 episodes" in result.stderr
+    _close(_without_wall_time(_rows(posthoc)), before)
+    # The trainer's record of the final test is never touched.
+    assert final.read_bytes() == record and final.stat().st_mtime_ns == mtime
+    # Nor is the post-hoc file replaced silently.
+    written = posthoc.read_bytes()
+    line = _one_error_line(_tool("srlvic.evaluate", f"--run={trial}"))
+    assert str(posthoc) in line and "--overwrite" in line and posthoc.read_bytes() == written
+    result = _tool("srlvic.evaluate", f"--run={trial}", "--overwrite")
+    assert result.returncode == 0, result.stderr[-3000:]
+    _close(_without_wall_time(_rows(posthoc)), before)
 
 
 def test_evaluate_on_another_layout(trial):
     result = _tool("srlvic.evaluate", f"--run={trial}", "--episodes=1", "--layout=shape_2")
     assert result.returncode == 0, result.stderr[-3000:]
-    rows = _rows(trial / "evaluation_shape_2.csv")
+    rows = _rows(trial / "evaluation_shape_2_1ep.csv")
     assert len(rows) == 1 and rows[0]["seed"] == "0"
+
+
+def test_evaluate_on_a_broken_layout_file(trial, layout_file):  # noqa: F811
+    name = layout_file(dict(SHAPE_1, segments=[{"straight": 0.3}, {"turn": "around"}]))
+    line = _one_error_line(_tool("srlvic.evaluate", f"--run={trial}", f"--layout={name}"))
+    assert name in line and "turn='around'" in line
+    assert not list(trial.glob(f"evaluation_{name}*"))
+
+
+def test_damaged_final_checkpoint(trial, tmp_path):
+    """latest.pt damaged: previous.pt holds an earlier episode, so the final model is lost and the
+    tools say so in one line instead of testing the wrong policy."""
+    copy = tmp_path / "seed_0"
+    shutil.copytree(trial, copy)
+    latest = copy / "checkpoints" / "latest.pt"
+    latest.write_bytes(latest.read_bytes()[:500])
+    for tool, args in [("srlvic.evaluate", ["--episodes=1"]),
+                       ("srlvic.export", [f"--out={tmp_path / 'p.pt'}"])]:
+        line = _one_error_line(_tool(tool, f"--run={copy}", *args))
+        assert "latest.pt: truncated or garbage" in line and "not the final 3" in line, line
+        assert "final model is lost" in line
 
 
 @pytest.mark.parametrize(
@@ -99,7 +141,10 @@ def test_probe_csv_columns_and_determinism(trial):
         assert float(r["dp_norm"]) <= config.task.dp_max + 1e-9
         assert float(r["k_norm"]) == pytest.approx(np.hypot(float(r["kx"]), float(r["ky"])))
         assert 0.0 <= float(r["force_norm"]) and r["violation"] in ("0", "1")
-    result = _tool("srlvic.probe", f"--run={trial}")
+    # probe.csv is the launcher's record: replaced only when asked to.
+    line = _one_error_line(_tool("srlvic.probe", f"--run={trial}"))
+    assert "probe.csv exists already" in line and (trial / "probe.csv").read_text() == written
+    result = _tool("srlvic.probe", f"--run={trial}", "--overwrite")
     assert result.returncode == 0, result.stderr[-3000:]
     assert (trial / "probe.csv").read_text() == written
 
@@ -130,3 +175,14 @@ def test_export_torchscript_with_contract(trial, tmp_path):
     t = config.task
     assert np.all((physical[:, :2] >= t.k_min - 1e-3) & (physical[:, :2] <= t.k_max + 1e-3))
     np.testing.assert_allclose(physical[:, 2:], exported[:, 2:] * t.dp_max, rtol=1e-6)
+
+    # An existing output is kept; e.g. --out=TRIAL/config would have replaced config.json.
+    written = out.read_bytes()
+    assert "--overwrite" in _one_error_line(_tool("srlvic.export", f"--run={trial}",
+                                                  f"--out={out}"))
+    record = (trial / "config.json").read_bytes()
+    line = _one_error_line(_tool("srlvic.export", f"--run={trial}", f"--out={trial / 'config'}"))
+    assert "config.json exists already" in line and (trial / "config.json").read_bytes() == record
+    assert not (trial / "config").exists() and out.read_bytes() == written
+    result = _tool("srlvic.export", f"--run={trial}", f"--out={out}", "--overwrite")
+    assert result.returncode == 0, result.stderr[-3000:]

@@ -5,7 +5,14 @@ import json
 import numpy as np
 import pytest
 
-from tasks.layouts import available_layouts, load_layout
+from tasks.layouts import (
+    LAYOUT_DIR,
+    LayoutError,
+    available_layouts,
+    check_layout,
+    load_layout,
+    read_layout_file,
+)
 
 
 def layout(name="shape_1"):
@@ -71,3 +78,55 @@ def test_available_and_unknown():
     assert {"shape_1", "shape_2", "shape_3", "complex"} <= set(available_layouts())
     with pytest.raises(ValueError, match="unknown layout"):
         load_layout("nope", 0.05, 0.01, 0.03)
+
+
+# ----------------------------------------------------------------------------- schema (issue 11)
+def _spec(**changes):
+    spec = json.loads((LAYOUT_DIR / "shape_1.json").read_text())
+    spec.update(changes)
+    return spec
+
+
+def _check(spec):
+    check_layout(spec, "shape_1", 0.05, 0.01, 0.03)
+
+
+@pytest.mark.parametrize("name", available_layouts())
+def test_every_layout_file_passes_the_schema(name):
+    check_layout(read_layout_file(LAYOUT_DIR / f"{name}.json"), name, 0.05, 0.01, 0.03)
+
+
+@pytest.mark.parametrize(
+    "spec,words",
+    [
+        (_spec(segments=[{"straight": 0.2}, {"turn": "up"}, {"straight": 0.2}]), "turn='up'"),
+        (_spec(segments=[{"straight": -0.2}]), "straight=-0.2"),
+        (_spec(segments=[{"straight": 0.0}]), "straight=0.0"),
+        (_spec(segments=[{"straight": 0.2}, {"turn": "left"}]), "last segment"),
+        (_spec(segments=[{"straight": 0.2}, {"straight": 0.2}]), "alternate"),
+        (_spec(segments=[]), "non-empty"),
+        (_spec(goal=[0.0, 0.5]), "unknown key(s) 'goal'"),
+        (_spec(name="shape_9"), "file's name"),
+        (_spec(heading=[0.0, 0.0]), "heading"),
+        (_spec(offline_points_s=[0.1, 2.0]), "outside the maze"),
+        (_spec(extra_walls=[{"from": [0.0, 0.1], "to": [0.0, 0.1]}]), "extra_walls[0]"),
+        # A wall across the channel end: the goal lies inside it.
+        (_spec(extra_walls=[{"from": [0.12, 0.5535], "to": [0.18, 0.5535]}]),
+         "goal [0.15, 0.5535] is not inside the maze"),
+        # Two left turns bring the channel back behind the entrance: the goal is outside.
+        (_spec(segments=[{"straight": 0.1}, {"turn": "left"}, {"straight": 0.1},
+                         {"turn": "left"}, {"straight": 0.3}], offline_points_s=[0.05]),
+         "not inside the maze"),
+    ],
+)
+def test_schema_refuses_with_one_line(spec, words):
+    with pytest.raises(LayoutError) as err:
+        _check(spec)
+    assert words in str(err.value) and "\n" not in str(err.value)
+
+
+def test_broken_json_names_the_file(tmp_path):
+    path = tmp_path / "broken.json"
+    path.write_text('{"name": "broken", "segments": [')
+    with pytest.raises(LayoutError, match=r"broken\.json: broken JSON .* line 1"):
+        read_layout_file(path)
