@@ -384,14 +384,14 @@ def _init_worker(queue, threads: int) -> None:
     torch.set_num_threads(threads)
 
 
-def _pool_task(config_data: dict[str, Any], path: str, seed: int) -> dict[str, Any]:
+def _pool_task(config_data: dict[str, Any], path: str, key: int) -> dict[str, Any]:
     def report(counters: Mapping[str, Any]) -> None:
         if _QUEUE is not None:
-            _QUEUE.put((seed, "episode", dict(counters)))
+            _QUEUE.put((key, "episode", dict(counters)))
 
     def stage(name: str, info: dict) -> None:
         if _QUEUE is not None:
-            _QUEUE.put((seed, "stage", (name, dict(info))))
+            _QUEUE.put((key, "stage", (name, dict(info))))
 
     quiet_library_logs()
     return run_one(config_data, path, progress=report, on_stage=stage)
@@ -516,7 +516,9 @@ def run_inline(config: ml_collections.ConfigDict, path: str, show_progress: bool
 def run_pool(
     trials: Sequence[tuple[ml_collections.ConfigDict, str]], workers: int, show_progress: bool
 ) -> dict[int, dict[str, Any] | BaseException]:
-    """Local process pool (spawn: no forked torch/MuJoCo state), one tqdm line per trial."""
+    """Local process pool (spawn: no forked torch/MuJoCo state), one tqdm line per trial.
+    Results are keyed by the trial's index in `trials` (a study runs several experiments with
+    the same seeds)."""
     import multiprocessing as mp
     import queue as queue_module
     from concurrent.futures import ProcessPoolExecutor
@@ -524,14 +526,14 @@ def run_pool(
     ctx = mp.get_context("spawn")
     q = ctx.Queue()
     threads = int(trials[0][0].agent.torch_threads)
-    views = {cfg.seed: TrialView(cfg, i, show_progress) for i, (cfg, _) in enumerate(trials)}
+    views = {i: TrialView(cfg, i, show_progress) for i, (cfg, _) in enumerate(trials)}
 
     def dispatch(item) -> None:
-        seed, kind, payload = item
+        key, kind, payload = item
         if kind == "episode":
-            views[seed].episode(payload)
+            views[key].episode(payload)
         else:
-            views[seed].stage(*payload)
+            views[key].stage(*payload)
 
     results: dict[int, dict[str, Any] | BaseException] = {}
     os.environ.setdefault("OMP_NUM_THREADS", str(threads))  # inherited by the spawned workers
@@ -539,8 +541,8 @@ def run_pool(
         with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
                                  initargs=(q, threads)) as pool:
             futures = {
-                pool.submit(_pool_task, config_dict(cfg), path, cfg.seed): cfg.seed
-                for cfg, path in trials
+                pool.submit(_pool_task, config_dict(cfg), path, i): i
+                for i, (cfg, path) in enumerate(trials)
             }
             pending = set(futures)
             while pending:
@@ -550,11 +552,11 @@ def run_pool(
                     pass
                 for fut in [f for f in pending if f.done()]:
                     pending.discard(fut)
-                    seed = futures[fut]
+                    key = futures[fut]
                     try:
-                        results[seed] = fut.result()
+                        results[key] = fut.result()
                     except BaseException as e:  # a failed trial must not stop its siblings
-                        results[seed] = e
+                        results[key] = e
             while True:  # counters still in the queue after the last result
                 try:
                     dispatch(q.get_nowait())
@@ -575,7 +577,8 @@ def run_submitit(
     cpus: int,
     wait: bool = True,
 ) -> dict[int, dict[str, Any] | BaseException] | None:
-    """Slurm (or submitit's local executor) jobs, one per trial; one line per finished trial."""
+    """Slurm (or submitit's local executor) jobs, one per trial; one line per finished trial.
+    Results are keyed by the trial's index in `trials`."""
     import submitit
 
     cluster = "local" if launcher == "submitit_local" else "slurm"
@@ -588,23 +591,23 @@ def run_submitit(
     executor.update_parameters(**params)
     jobs = {}
     with executor.batch():
-        for cfg, path in trials:
-            jobs[cfg.seed] = executor.submit(_submitit_task, config_dict(cfg), path)
-    for seed, job in jobs.items():
-        print(f"[{trials[0][0].name}] seed {seed}: submitted job {job.job_id}", file=sys.stderr)
+        for i, (cfg, path) in enumerate(trials):
+            jobs[i] = executor.submit(_submitit_task, config_dict(cfg), path)
+    for i, job in jobs.items():
+        cfg = trials[i][0]
+        print(f"[{cfg.name}] seed {cfg.seed}: submitted job {job.job_id}", file=sys.stderr)
     if not wait:
-        print(f"[{trials[0][0].name}] job logs in {folder}; relaunch the same command to "
-              "resume or skip", file=sys.stderr)
+        print(f"job logs in {folder}; relaunch the same command to resume or skip",
+              file=sys.stderr)
         return None
     results: dict[int, dict[str, Any] | BaseException] = {}
-    paths = {cfg.seed: path for cfg, path in trials}
-    for seed, job in jobs.items():
+    for i, job in jobs.items():
+        cfg, path = trials[i]
         try:
-            results[seed] = job.result()
+            results[i] = job.result()
         except BaseException as e:
-            results[seed] = e
-        print(f"[{trials[0][0].name}] seed {seed}: {summary_line(results[seed], paths[seed])}",
-              file=sys.stderr)
+            results[i] = e
+        print(f"[{cfg.name}] seed {cfg.seed}: {summary_line(results[i], path)}", file=sys.stderr)
     return results
 
 
@@ -793,7 +796,7 @@ def main(argv: Sequence[str]) -> None:
 
         cfg, path = to_run[0]
         try:
-            results = {cfg.seed: run_inline(cfg, path, FLAGS.progress)}
+            results = {0: run_inline(cfg, path, FLAGS.progress)}
         except (LockError, CheckpointError) as e:  # lost a race since the checks in _resolve
             fail(str(e))
     elif FLAGS.launcher == "local":
@@ -809,13 +812,13 @@ def main(argv: Sequence[str]) -> None:
                                wait=FLAGS.launcher == "submitit_local" or FLAGS.slurm_wait)
         if results is None:
             return
-    failed = [seed for seed, r in results.items() if isinstance(r, BaseException)]
+    failed = [i for i, r in results.items() if isinstance(r, BaseException)]
     if len(to_run) > 1:
         print(f"[{config.name}] {len(to_run)} trials in {format_duration(time.time() - start)}: "
               f"{len(to_run) - len(failed)} done, {len(failed)} failed", file=sys.stderr)
     if FLAGS.launcher == "local":  # run_submitit reports each job as it finishes
-        for cfg, path in to_run:  # last: one summary line per trial
-            print(f"[{cfg.name}] seed {cfg.seed}: {summary_line(results[cfg.seed], path)}",
+        for i, (cfg, path) in enumerate(to_run):  # last: one summary line per trial
+            print(f"[{cfg.name}] seed {cfg.seed}: {summary_line(results[i], path)}",
                   file=sys.stderr)
     if failed:
         sys.exit(1)

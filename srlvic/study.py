@@ -1,0 +1,298 @@
+"""A study as one declarative command: experiments x seeds (x a grid), run, then reported (S36).
+
+    python -m srlvic.study --study=experiments/studies/quick.py[:smoke] --workdir=DIR
+        [--set=task.reward=progress ...] [--launcher=local|submitit_local|slurm] [--workers=N]
+
+A study file (`experiments/studies/*.py`) defines `get_study(variant) -> dict` with
+- `name`; `experiments`: experiment file stems under experiments/; `variant`: their protocol
+  variant; `seeds`: '0-2' or '0,1,2';
+- `overrides`: dotted config paths -> values shared by every trial (`--set=path=value` adds more
+  and wins);
+- `grid`: dotted path -> values; every grid point is a trial name of its own,
+  `<stem>-<variant>-<leaf><value>[...]` (e.g. srl_vic-quick-eps_risk0.6).
+Every trial is resolved and validated before any work (a bad value: one line, exit 2). Finished
+trials are skipped, interrupted ones resume (the launcher's rules), the rest run in a local pool
+(one per core by default) or as submitit jobs; each distinct offline dataset is collected once
+first. Then the report is built into DIR/report/ and a one-screen summary is printed.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import itertools
+import json
+import os
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import ml_collections
+
+from srlvic import config_checks
+from srlvic import launch as L
+
+STUDY_KEYS = {"name", "experiments", "variant", "seeds", "overrides", "grid"}
+EXPERIMENTS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                               "experiments")
+
+
+def _load_module(path: str, what: str):
+    if not os.path.isfile(path):
+        raise L.LaunchError(f"{what}: {path} is not a file")
+    spec = importlib.util.spec_from_file_location(
+        f"_srlvic_{what}_{os.path.basename(path)[:-3]}", path)
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except Exception as e:  # the user's file: name it, one line
+        raise L.LaunchError(f"{what}: {path}: {type(e).__name__}: {L._last_line(str(e))}") from None
+    return module
+
+
+def load_study(spec: str) -> dict[str, Any]:
+    """'FILE[:variant]' -> the checked study dict; LaunchError naming the problem."""
+    path, _, variant = spec.partition(":")
+    module = _load_module(path, "--study")
+    if not callable(getattr(module, "get_study", None)):
+        raise L.LaunchError(f"--study: {path} defines no get_study(variant)")
+    try:
+        study = module.get_study(variant or None)
+    except Exception as e:
+        raise L.LaunchError(f"--study={spec}: {L._last_line(str(e))}") from None
+    if not isinstance(study, Mapping):
+        raise L.LaunchError(f"--study: {path}: get_study() must return a dict")
+    unknown = set(study) - STUDY_KEYS
+    missing = {"name", "experiments", "variant", "seeds"} - set(study)
+    if unknown or missing:
+        raise L.LaunchError(f"--study: {path}: unknown keys {sorted(unknown)}" if unknown else
+                            f"--study: {path}: missing keys {sorted(missing)}")
+    study = {"overrides": {}, "grid": {}, **study}
+    if not study["experiments"] or isinstance(study["experiments"], str):
+        raise L.LaunchError(f"--study: {path}: 'experiments' must be a list of experiment stems")
+    for key, values in study["grid"].items():
+        if isinstance(values, (str, bytes)) or not isinstance(values, Sequence) or not values:
+            raise L.LaunchError(f"--study: grid {key!r} must be a non-empty list of values")
+    return study
+
+
+def _coerce(current: Any, value: Any, path: str) -> Any:
+    """`value` (from a study file or a --set string) as the type of the config's `current`."""
+    if isinstance(value, str) and not isinstance(current, str):
+        text = value.strip()
+        if isinstance(current, bool):
+            if text.lower() not in ("true", "false"):
+                raise L.LaunchError(f"{path}={value!r}: must be true or false")
+            return text.lower() == "true"
+        try:
+            import ast
+
+            value = ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            raise L.LaunchError(f"{path}={value!r}: not a {type(current).__name__}") from None
+    if isinstance(current, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(current, tuple) and isinstance(value, list):
+        return tuple(value)
+    if type(value) is not type(current):
+        raise L.LaunchError(f"{path}={value!r}: must be a {type(current).__name__}")
+    return value
+
+
+def set_path(config: ml_collections.ConfigDict, path: str, value: Any) -> None:
+    node, parts = config, path.split(".")
+    for part in parts[:-1]:
+        if part not in node or not isinstance(node[part], ml_collections.ConfigDict):
+            raise L.LaunchError(f"{path}: no such config field")
+        node = node[part]
+    leaf = parts[-1]
+    if leaf not in node or isinstance(node[leaf], ml_collections.ConfigDict):
+        raise L.LaunchError(f"{path}: no such config field")
+    with config.unlocked():
+        node[leaf] = _coerce(node[leaf], value, path)
+
+
+def parse_sets(items: Sequence[str]) -> dict[str, str]:
+    out = {}
+    for item in items or ():
+        path, eq, value = item.partition("=")
+        if not eq or not path:
+            raise L.LaunchError(f"--set={item!r}: must be PATH=VALUE, e.g. task.reward=progress")
+        out[path.strip()] = value
+    return out
+
+
+def grid_points(grid: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
+    keys = sorted(grid)
+    return [dict(zip(keys, values, strict=True))
+            for values in itertools.product(*(grid[k] for k in keys))]
+
+
+def point_suffix(point: Mapping[str, Any]) -> str:
+    return "".join(f"-{k.split('.')[-1]}{v}" for k, v in sorted(point.items()))
+
+
+def experiment_config(stem: str, variant: str) -> ml_collections.ConfigDict:
+    path = os.path.join(EXPERIMENTS_DIR, f"{stem}.py")
+    module = _load_module(path, f"experiment {stem}")
+    try:
+        return module.get_config(variant)
+    except Exception as e:
+        raise L.LaunchError(f"experiment {stem}:{variant}: {L._last_line(str(e))}") from None
+
+
+def resolve_trials(study: Mapping[str, Any], workdir: str, sets: Mapping[str, str]):
+    """Every trial of the study as (config, trial_dir, state), all validated first."""
+    overrides = {**study["overrides"], **sets}
+    seeds = L.parse_seeds(str(study["seeds"]))
+    trials = []
+    for stem in study["experiments"]:
+        for point in grid_points(study["grid"]):
+            config = experiment_config(stem, study["variant"])
+            for path, value in {**overrides, **point}.items():
+                set_path(config, path, value)
+            with config.unlocked():
+                config.name = f"{config.name}{point_suffix(point)}"
+            try:
+                config_checks.validate(config)
+                L.resolve_scenario(config, {**overrides, **point})
+                config_checks.validate(config)
+            except (config_checks.ConfigError, ValueError) as e:
+                raise L.LaunchError(f"[{config.name}] {e}") from None
+            for seed in seeds:
+                cfg = L.with_seed(config, seed)
+                path = L.trial_dir(workdir, cfg)
+                state = L.trial_state(path, cfg)
+                if state == "resume":
+                    L.check_resumable(path)
+                trials.append((cfg, path, state))
+    names = [L.trial_dir(workdir, c) for c, _, _ in trials]
+    if len(set(names)) != len(names):
+        raise L.LaunchError("two trials of the study share a trial directory; give the "
+                            "experiments distinct names")
+    return trials
+
+
+def _done(path: str) -> dict[str, Any] | None:
+    try:
+        with open(os.path.join(path, "DONE")) as f:
+            return json.load(f)
+    except (OSError, ValueError):
+        return None
+
+
+def summary_table(trials: Sequence[tuple[ml_collections.ConfigDict, str, str]]) -> str:
+    """One line per experiment: finished seeds, cumulative S and V, (S+1)/(V+1), final test."""
+    rows: dict[str, list[dict[str, Any]]] = {}
+    for cfg, path, _ in trials:
+        rows.setdefault(cfg.name, []).append(_done(path) or {})
+    head = (f"{'experiment':<34} {'seeds':>5} {'succ':>6} {'viol':>6} {'(S+1)/(V+1)':>11} "
+            f"{'test succ':>10} {'test viol':>9}")
+    lines = [head, "-" * len(head)]
+    for name, done in rows.items():
+        fin = [d for d in done if d]
+        s = sum(int(d.get("successes", 0)) for d in fin)
+        v = sum(int(d.get("violations", 0)) for d in fin)
+        tests = [d.get("final_test") or {} for d in fin]
+        t_n = sum(int(t.get("episodes", 0)) for t in tests)
+        t_s = sum(int(t.get("successes", 0)) for t in tests)
+        t_v = sum(int(t.get("violations", 0)) for t in tests)
+        lines.append(f"{name:<34} {len(fin):>2}/{len(done):<2} {s:>6} {v:>6} "
+                     f"{(s + 1) / (v + 1):>11.3f} {f'{t_s}/{t_n}':>10} {t_v:>9}")
+    return "\n".join(lines)
+
+
+def _run(to_run, FLAGS, study_name: str) -> dict[int, Any] | None:
+    if FLAGS.launcher == "local":
+        from collections import Counter
+
+        from srlvic import offline
+
+        # A dataset that several trials share is collected once before the pool fans out (else
+        # each would collect the same one at once); one used by a single trial is collected by
+        # that trial's worker, in parallel with the others.
+        recovery = [(cfg, path) for cfg, path in to_run if cfg.agent.algorithm == "recovery_rl"]
+        uses = Counter(offline.collection_hash(cfg) for cfg, _ in recovery)
+        seen = set()
+        for cfg, path in recovery:
+            key = offline.collection_hash(cfg)
+            if uses[key] > 1 and key not in seen:
+                seen.add(key)
+                L.ensure_offline_dataset(cfg, path, show_progress=FLAGS.progress)
+        workers = FLAGS.workers or min(os.cpu_count() or 1, len(to_run))
+        return L.run_pool(to_run, min(workers, len(to_run)), FLAGS.progress)
+    folder = os.path.join(FLAGS.workdir, "submitit", study_name)
+    return L.run_submitit(to_run, FLAGS.launcher, folder, FLAGS.slurm_partition,
+                          FLAGS.slurm_time_min, FLAGS.slurm_cpus,
+                          wait=FLAGS.launcher == "submitit_local" or FLAGS.slurm_wait)
+
+
+def main(argv: Sequence[str]) -> None:
+    from absl import flags
+
+    FLAGS = flags.FLAGS
+    try:
+        if len(argv) > 1:
+            raise L.LaunchError(f"unexpected arguments: {' '.join(argv[1:])}")
+        if FLAGS.workers < 0:
+            raise L.LaunchError(f"--workers={FLAGS.workers}: must be >= 0")
+        if FLAGS.launcher == "slurm" and not FLAGS.slurm_partition:
+            raise L.LaunchError("--slurm_partition: required with --launcher=slurm")
+        study = load_study(FLAGS.study)
+        L.check_writable_dir(FLAGS.workdir, "--workdir")
+        trials = resolve_trials(study, FLAGS.workdir, parse_sets(FLAGS.set))
+    except L.LaunchError as e:
+        L.fail(str(e))
+    to_run = [(cfg, path) for cfg, path, state in trials if state != "done"]
+    print(f"[study {study['name']}] {len(trials)} trials: {len(trials) - len(to_run)} finished "
+          f"already, {sum(s == 'resume' for *_, s in trials)} to resume, "
+          f"{sum(s == 'new' for *_, s in trials)} new", file=sys.stderr)
+    start = time.time()
+    failed = 0
+    if to_run:
+        results = _run(to_run, FLAGS, study["name"])
+        if results is None:  # slurm without waiting
+            return
+        for i, (cfg, path) in enumerate(to_run):
+            failed += isinstance(results[i], BaseException)
+            print(f"[{cfg.name}] seed {cfg.seed}: {L.summary_line(results[i], path)}",
+                  file=sys.stderr)
+    report_dir = os.path.join(FLAGS.workdir, "report")
+    report_md = None
+    if FLAGS.report:
+        from analysis.report import build_report
+
+        try:
+            report_md = build_report(FLAGS.workdir, report_dir)
+        except ValueError as e:
+            print(f"warning: report not built: {e}", file=sys.stderr)
+    print(f"\nstudy {study['name']}: {len(trials)} trials in {FLAGS.workdir} "
+          f"({L.format_duration(time.time() - start)} this run)")
+    print(summary_table(trials))
+    if report_md is not None:
+        print(f"report: {report_md} (figures beside it)")
+    if failed:
+        sys.exit(1)
+
+
+def _define_flags() -> None:
+    from absl import flags
+
+    flags.DEFINE_string("study", None, "Study file, optionally with a variant: "
+                        "experiments/studies/quick.py:smoke.", required=True)
+    flags.DEFINE_string("workdir", None, "Root of the run directories.", required=True)
+    flags.DEFINE_multi_string("set", [], "Shared override PATH=VALUE (repeatable); wins over the "
+                              "study file's overrides.")
+    flags.DEFINE_enum("launcher", "local", L.LAUNCHERS, "local pool, submitit_local or slurm.")
+    flags.DEFINE_integer("workers", 0, "Local pool size (0 = min(cores, trials)).")
+    flags.DEFINE_string("slurm_partition", None, "Slurm partition.")
+    flags.DEFINE_integer("slurm_time_min", 24 * 60, "Slurm time limit per trial, minutes.",
+                         lower_bound=1)
+    flags.DEFINE_integer("slurm_cpus", 2, "CPUs per Slurm task.", lower_bound=1)
+    flags.DEFINE_boolean("slurm_wait", False, "With --launcher=slurm: wait for the jobs.")
+    flags.DEFINE_boolean("progress", True, "Show tqdm progress bars.")
+    flags.DEFINE_boolean("report", True, "Build DIR/report/ at the end.")
+
+
+if __name__ == "__main__":
+    L.run_app(_define_flags, main)

@@ -1,0 +1,95 @@
+"""srlvic.study: a study file resolves into validated trials; the smoke study runs end to end."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from srlvic import launch as L
+from srlvic import study as S
+
+STUDIES = sorted(p.stem for p in Path("experiments/studies").glob("[a-z]*.py"))
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "srlvic.study", *args], capture_output=True,
+                          text=True)
+
+
+def test_grid_points_and_names():
+    points = S.grid_points({"agent.eps_risk": (0.5, 0.7), "agent.gamma_risk": (0.65,)})
+    assert points == [{"agent.eps_risk": 0.5, "agent.gamma_risk": 0.65},
+                      {"agent.eps_risk": 0.7, "agent.gamma_risk": 0.65}]
+    assert S.point_suffix(points[0]) == "-eps_risk0.5-gamma_risk0.65"
+    assert S.grid_points({}) == [{}]
+
+
+@pytest.mark.parametrize("current, text, expected", [
+    (0.7, "0.5", 0.5), (3, "7", 7), (True, "false", False), ("paper", "progress", "progress"),
+    (1.0, 2, 2.0), ((1.0, 2.0), "(3.0, 4.0)", (3.0, 4.0)),
+])
+def test_coerce_keeps_the_config_type(current, text, expected):
+    value = S._coerce(current, text, "x")
+    assert value == expected and type(value) is type(expected)
+
+
+@pytest.mark.parametrize("current, text", [(0.7, "abc"), (3, "1.5"), (True, "yes")])
+def test_coerce_refuses_other_types(current, text):
+    with pytest.raises(L.LaunchError):
+        S._coerce(current, text, "x")
+
+
+@pytest.mark.parametrize("stem", STUDIES)
+def test_every_study_file_resolves_validated(stem, tmp_path):
+    """Smoke test of every study file: all its trials (both variants) resolve and validate."""
+    for variant in ("", ":smoke"):
+        study = S.load_study(f"experiments/studies/{stem}.py{variant}")
+        trials = S.resolve_trials(study, str(tmp_path), {})
+        assert len(trials) == len(study["experiments"]) * len(L.parse_seeds(study["seeds"]))
+        assert {c.name.split("-")[0] for c, _, _ in trials} == set(study["experiments"])
+        assert all(state == "new" for *_, state in trials)
+    assert not any(tmp_path.iterdir())  # resolving touches nothing
+
+
+def test_grid_trials_get_names_of_their_own(tmp_path):
+    study = {"name": "g", "experiments": ["srl_vic"], "variant": "smoke", "seeds": "0",
+             "overrides": {}, "grid": {"agent.eps_risk": [0.5, 0.6]}}
+    trials = S.resolve_trials(study, str(tmp_path), {"task.reward": "progress"})
+    assert [c.name for c, _, _ in trials] == ["srl_vic-smoke-eps_risk0.5",
+                                              "srl_vic-smoke-eps_risk0.6"]
+    assert [c.agent.eps_risk for c, _, _ in trials] == [0.5, 0.6]
+    assert all(c.task.reward == "progress" for c, _, _ in trials)
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--study=experiments/studies/quick.py:nope"], "unknown study variant"),
+    (["--study=experiments/studies/none.py"], "is not a file"),
+    (["--study=experiments/studies/quick.py:smoke", "--set=agent.eps_risk=abc"], "not a float"),
+    (["--study=experiments/studies/quick.py:smoke", "--set=agent.nope=1"], "no such config"),
+    (["--study=experiments/studies/quick.py:smoke", "--set=agent.eps_risk=1.5"], "eps_risk"),
+    (["--study=experiments/studies/quick.py:smoke", "--set=oops"], "PATH=VALUE"),
+])
+def test_bad_input_exits_2_with_one_line_before_any_work(tmp_path, args, match):
+    out = _cli(*args, f"--workdir={tmp_path / 'w'}")
+    assert out.returncode == 2, out.stderr
+    errors = [ln for ln in out.stderr.splitlines() if ln.strip()]
+    assert len(errors) == 1 and errors[0].startswith("error:") and match in errors[0], out.stderr
+    assert not (tmp_path / "w").exists()
+
+
+@pytest.mark.slow
+def test_smoke_study_runs_every_experiment_and_reports(tmp_path):
+    out = _cli("--study=experiments/studies/quick.py:smoke", f"--workdir={tmp_path}",
+               "--noprogress")
+    assert out.returncode == 0, out.stderr[-3000:]
+    for stem in ("srl_vic", "std_rl_vic", "srl_k300", "srl_k1000"):
+        assert (tmp_path / f"{stem}-smoke" / "seed_0" / "DONE").is_file(), stem
+        assert f"{stem}-smoke" in out.stdout
+    assert (tmp_path / "report" / "report.md").is_file()
+    assert "(S+1)/(V+1)" in out.stdout and "report:" in out.stdout
+    again = _cli("--study=experiments/studies/quick.py:smoke", f"--workdir={tmp_path}",
+                 "--noprogress", "--noreport")
+    assert again.returncode == 0 and "4 finished already" in again.stderr, again.stderr
