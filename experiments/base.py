@@ -24,7 +24,7 @@ def task_config() -> ml_collections.ConfigDict:
     t.channel_width = 0.05
     t.wall_height = 0.04
     t.wall_thickness = 0.01
-    # S3: outer-corner chamfer of each turn ("curves"; calibration_notes 2b: a square corner jams).
+    # S3: outer-corner chamfer of each turn ("curves"; docs/spec.md B-CAL: a square corner jams).
     t.corner_chamfer = 0.03
     # S3: maze frame origin (entrance centre) in the robot base frame; the maze lies 0.35-0.70 m
     # ahead.
@@ -41,7 +41,7 @@ def task_config() -> ml_collections.ConfigDict:
     # the larger of a pair; 1.0 = MuJoCo's default). The balls have priority 1, so every pair with
     # a ball keeps the ball's friction. docs/calibration.md, D-CAL-5.
     t.peg_friction = 0.3
-    # S4: three heavy movable balls (calibration_notes 3; mass tuned by tasks.calibrate: at 0.5 kg
+    # S4: three heavy movable balls (docs/spec.md B-CAL; mass tuned by tasks.calibrate: at 0.5 kg
     # K = 300 crept past the curve at action 92, at 0.75 kg it stays stuck and K = 1000 passes).
     t.ball_count = 3
     t.ball_mass = 1.25
@@ -77,7 +77,7 @@ def task_config() -> ml_collections.ConfigDict:
     # S7: reward variant and terms. 'paper' = -c_pos*|p - p_goal| per action plus terminal rewards;
     # 'progress' = c_progress * (progress gain along the centreline) per action, same terminal
     # rewards
-    # (removes learnability_notes trap (a)).
+    # (removes the gamma-0.9 trap, docs/spec.md B-REWARD).
     t.reward = "paper"
     t.c_pos = 100.0
     t.c_progress = 1000.0
@@ -103,7 +103,7 @@ def task_config() -> ml_collections.ConfigDict:
 
 
 def controller_config() -> ml_collections.ConfigDict:
-    """The Cartesian variable impedance controller (S8-S13) and the Panda model (control_notes)."""
+    """The Cartesian variable impedance controller (S8-S13) and the Panda model (B-CTRL)."""
     c = ml_collections.ConfigDict()
     # S9: fixed vertical stiffness; rotational x/y stiffness is rot_factor * translational; rz = 0.
     c.kz = 1000.0
@@ -114,16 +114,16 @@ def controller_config() -> ml_collections.ConfigDict:
     # docs/calibration.md, decision D-CAL-1).
     c.zeta = 0.707
     c.damping = "inertia"
-    # control_notes 2.4: K_rz = 0 leaves tool roll undamped; a small rz damping holds it (Nm s/rad).
+    # B-CTRL (docs/spec.md): K_rz = 0 leaves tool roll undamped; small rz damping holds it.
     c.rz_damping = 0.5
     # S11: null-space posture term (joint stiffness Nm/rad; damping 2 sqrt(k)).
     c.nullspace_stiffness = 10.0
-    # Franka limits (control_notes appendix): torque 87/12 Nm, torque rate 1000 Nm/s.
+    # Franka limits (docs/spec.md B-CTRL): torque 87/12 Nm, torque rate 1000 Nm/s.
     c.torque_limits = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
     c.torque_rate_limit = 1000.0
     # Franka joint speed limits (rad/s), checked by calibration.
     c.joint_speed_limits = (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
-    # S9 / control_notes 1.3: armature on every joint (stability of the explicit damping at 1 ms).
+    # S9 / docs/spec.md B-CTRL: armature on every joint (stability of the explicit damping at 1 ms).
     c.armature = 0.1
     # 'reference' runs the impedance law from composer's before_substep; 'fast' advances a
     # raw-MuJoCo

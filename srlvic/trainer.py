@@ -1,7 +1,7 @@
 """One seed of training: offline stage, the online Recovery RL loop, evaluations, records (S16-S22).
 
 `run_trial(config, trial_dir)` runs (or resumes) one trial. The loop is Recovery RL's
-(`recovery_rl_notes.md` 1.3), step by step:
+(docs/spec.md B-RRL), step by step:
 
 1. updates BEFORE acting: once the task buffer holds more than `batch_size` tuples,
    `updates_per_step` SAC updates, each followed (recovery on, constraint buffer able to sample its
