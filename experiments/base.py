@@ -41,8 +41,8 @@ def task_config() -> ml_collections.ConfigDict:
     # the larger of a pair; 1.0 = MuJoCo's default). The balls have priority 1, so every pair with
     # a ball keeps the ball's friction. docs/calibration.md, D-CAL-5.
     t.peg_friction = 0.3
-    # S4: three heavy movable balls (docs/spec.md B-CAL; mass tuned by tasks.calibrate: at 0.5 kg
-    # K = 300 crept past the curve at action 92, at 0.75 kg it stays stuck and K = 1000 passes).
+    # S4: three heavy movable balls (B-CAL); mass by tasks.calibrate, D-CAL-4: at 1.25 kg a K = 300
+    # follower stays at the balls while K = 1000 with 2 cm moves reaches the goal.
     t.ball_count = 3
     t.ball_mass = 1.25
     t.ball_radius = 0.02
@@ -50,7 +50,7 @@ def task_config() -> ml_collections.ConfigDict:
     t.ball_condim = 6
     # Friction model of every contact (MuJoCo option): cone 'pyramidal' | 'elliptic', impratio,
     # and noslip iterations (0 = MuJoCo's soft friction, which lets a ball creep under a push
-    # below its friction limit; docs/calibration.md).
+    # below its friction limit; D-CAL-3, docs/calibration.md).
     t.friction_cone = "pyramidal"
     t.impratio = 1.0
     t.noslip_iterations = 10
@@ -76,15 +76,16 @@ def task_config() -> ml_collections.ConfigDict:
     t.violation_signal = "end"
     # S7: reward variant and terms. 'paper' = -c_pos*|p - p_goal| per action plus terminal rewards;
     # 'progress' = c_progress * (progress gain along the centreline) per action, same terminal
-    # rewards
-    # (removes the gamma-0.9 trap, docs/spec.md B-REWARD).
+    # rewards (removes the gamma-0.9 trap, B-REWARD); c_progress 1000 makes the whole maze worth
+    # about r_goal (docs/decisions.md, S7 reward).
     t.reward = "paper"
     t.c_pos = 100.0
     t.c_progress = 1000.0
     t.r_col = -250.0
     t.r_ent = -500.0
     t.r_goal = 1000.0
-    # S13: one action holds its target for this much simulated time; S9: physics timestep.
+    # S13: one action holds its target for this much simulated time (D-CAL-2); S9: physics
+    # timestep.
     t.action_period = 0.2
     t.physics_timestep = 0.001
     # S14: action ranges; policies act in [-1, 1]^4 = [Kx, Ky, dPx, dPy].
