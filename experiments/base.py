@@ -42,14 +42,15 @@ def task_config() -> ml_collections.ConfigDict:
     # the larger of a pair; 1.0 = MuJoCo's default). The balls have priority 1, so every pair with
     # a ball keeps the ball's friction. docs/calibration.md, D-CAL-5.
     t.peg_friction = 0.3
-    # S4: three heavy movable balls (B-CAL); mass by tasks.calibrate, D-CAL-4: at 1.25 kg a K = 300
-    # follower stays at the balls while K = 1000 with 2 cm moves reaches the goal.
+    # S4: three heavy movable balls (B-CAL); mass by tasks.calibrate, D-CAL-4/D-CAL-6: at 2.0 kg on
+    # the last straight a K = 300 follower needs 431 actions to push them to the goal (never inside
+    # the quick horizon of 150) while K = 1000 with 3 cm moves gets there in 33 at 16 N.
     t.ball_count = 3
     # S4 / S34: what fills the ball_count slots: 'ball' (the paper's training task), 'box' or
     # 'bolts' (a pile of small bolts per slot, as in the paper's real test); tasks/obstacles.py,
     # D-GEN-5.
     t.obstacle = "ball"
-    t.ball_mass = 1.25
+    t.ball_mass = 2.0
     t.ball_radius = 0.02
     t.ball_friction = (0.3, 0.005, 0.005)
     t.ball_condim = 6
@@ -60,9 +61,9 @@ def task_config() -> ml_collections.ConfigDict:
     t.impratio = 1.0
     t.noslip_iterations = 10
     t.ball_priority = 1
-    # S4: where the ball row starts, as centreline arc length (m); default the start of the +x
-    # section.
-    t.ball_start_s = 0.30
+    # S4: where the ball row starts, as centreline arc length (m); default 3.65 cm into shape_1's
+    # last straight, past the second curve (D-CAL-6: a row against a curve jams, docs/calibration.md).
+    t.ball_start_s = 0.46
     t.ball_spacing = 0.042
     # S5: start 2 cm inside the entrance, uniform noise up to 5 mm (seeded).
     t.start_offset = 0.02

@@ -12,7 +12,7 @@ a draw until it
 - never comes back across itself: the centrelines of non-adjacent straights stay GAP apart, so
   their wall bands (channel half-width + wall thickness on each side) cannot overlap;
 - stays in front of the entrance (every vertex after the first at y >= GAP).
-The ball row starts `BALL_OFFSET` into the second straight (`ball_start_s`, as on shape_1) and the
+The ball row starts `BALL_OFFSET` into the last straight (`ball_start_s`, as on shape_1; D-CAL-6) and the
 `num_points` offline points (S21) sit before each turn, behind the ball row and then spread along
 the rest of the centreline, never on the balls (D-GEN-3).
 
@@ -40,9 +40,9 @@ DEFAULT_LENGTH = 0.70  # m of centreline, as shape_1 (0.7035)
 DEFAULT_POINTS = 6  # S21 offline points (offline.num_points of the experiments)
 MIN_STRAIGHT = 0.10  # m; a straight between two turns needs > channel width for its inner face
 MIN_FIRST = 0.12  # m; the entrance straight (start 2 cm inside plus room before the first turn)
-MIN_BALL_STRAIGHT = 0.15  # m; the second straight holds the ball row (0.134 m; shape_1: 0.15)
+MIN_BALL_STRAIGHT = 0.22  # m; the last straight holds the ball row and room to push it (shape_1: 0.28)
 GAP = 0.10  # m between centrelines of non-adjacent straights (> 5 cm channel + 2 x 1 cm walls)
-BALL_OFFSET = 0.03  # m from the first turn to the first ball centre (shape_1: 0.30 - 0.2735)
+BALL_OFFSET = 0.0365  # m from the last turn to the first ball centre (shape_1: 0.46 - 0.4235)
 BALL_ROW = 0.084  # m from the first to the last ball centre (3 balls, 4.2 cm apart; S4 defaults)
 BALL_CLEAR = 0.045  # m of centreline between a ball centre and an offline point (2 cm + 1.5 cm peg)
 TURN_POINT = 0.035  # m before a turn: the offline point "at the turn" (shape_1: 0.24 vs 0.2735)
@@ -106,7 +106,7 @@ def _draw_straights(rng: np.random.RandomState, turns: int, length: float) -> li
     mins = np.full(turns + 1, MIN_STRAIGHT)
     mins[0] = MIN_FIRST
     if turns >= 1:
-        mins[1] = MIN_BALL_STRAIGHT
+        mins[-1] = MIN_BALL_STRAIGHT
     spare = length - mins.sum()
     return (mins + spare * rng.dirichlet(np.ones(turns + 1))).tolist()
 
@@ -161,7 +161,7 @@ def generate_spec(seed: int, turns: int = DEFAULT_TURNS, length: float = DEFAULT
         segments.append({"straight": s})
         if i < turns:
             segments.append({"turn": dirs[i]})
-    ball_start = straights[0] + BALL_OFFSET if turns else round(0.43 * length, 3)
+    ball_start = sum(straights[:-1]) + BALL_OFFSET if turns else round(0.43 * length, 3)
     ball_start = round(ball_start, 4)
     return {
         "name": name if name is not None else f"gen:{int(seed)}",

@@ -63,9 +63,9 @@ def test_every_generated_layout_is_valid_and_inside_the_workspace():
         assert len(lay.turn_s) == gen.DEFAULT_TURNS
         assert len(spec["offline_points_s"]) == gen.DEFAULT_POINTS
         assert all(gen.in_workspace(v) for v in lay.centreline)
-        # The ball row sits on the second straight, before the second turn (S4).
+        # The ball row sits on the last straight, past the last turn, with room to push (D-CAL-6).
         row_end = spec["ball_start_s"] + 2 * 0.042 + 0.02
-        assert lay.turn_s[0] < spec["ball_start_s"] and row_end < lay.turn_s[1]
+        assert lay.turn_s[-1] < spec["ball_start_s"] and row_end < lay.length - 0.05
         shapes.add("".join(s["turn"][0] for s in spec["segments"] if "turn" in s))
     assert len(shapes) >= 2  # not one shape over and over
 
