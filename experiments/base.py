@@ -42,15 +42,15 @@ def task_config() -> ml_collections.ConfigDict:
     # the larger of a pair; 1.0 = MuJoCo's default). The balls have priority 1, so every pair with
     # a ball keeps the ball's friction. docs/calibration.md, D-CAL-5.
     t.peg_friction = 0.3
-    # S4: three heavy movable balls (B-CAL); mass by tasks.calibrate, D-CAL-4/D-CAL-6: at 2.0 kg on
-    # the last straight a K = 300 follower needs 431 actions to push them to the goal (never inside
-    # the quick horizon of 150) while K = 1000 with 3 cm moves gets there in 33 at 16 N.
+    # S4: three heavy movable balls (B-CAL); mass by tasks.calibrate, D-CAL-4/D-CAL-6: at 1.5 kg on
+    # the last straight a K = 300 follower needs 266 actions to push them to the goal (never inside
+    # the quick horizon of 150) while K = 1000 with 3 cm moves gets there in 30 at 12.9 N.
     t.ball_count = 3
     # S4 / S34: what fills the ball_count slots: 'ball' (the paper's training task), 'box' or
     # 'bolts' (a pile of small bolts per slot, as in the paper's real test); tasks/obstacles.py,
     # D-GEN-5.
     t.obstacle = "ball"
-    t.ball_mass = 2.0
+    t.ball_mass = 1.5
     t.ball_radius = 0.02
     t.ball_friction = (0.3, 0.005, 0.005)
     t.ball_condim = 6
