@@ -33,7 +33,7 @@ NAMED_LAYOUTS = ("shape_1", "shape_2", "shape_3", "complex")
 HELD_OUT_SEED = 1_000_000
 PEG_RADII = (0.005, 0.01, 0.015, 0.02)  # flange diameters 1, 2, 3, 4 cm
 BALL_COUNTS = (0, 1, 3)
-BALL_MASSES = (0.6, 1.25, 2.5)
+BALL_MASSES = (0.75, 1.5, 2.25)  # half, the trained 1.5 kg (D-CAL-6), 1.5x
 OBSTACLES = ("ball", "box", "bolts")
 # Common start seeds of every condition (srlvic.trainer.evaluate_policy seed_base).
 SEED_BASE = (2,)

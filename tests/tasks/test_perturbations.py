@@ -21,7 +21,7 @@ def _env(config, **task):
 
 def test_deploy_set_loads_and_validates(config):
     p = perturbations.load("deploy")
-    assert p.ft_delay_steps == 2 and len(p.ft_bias) == 6 and p.task["ball_mass"] > 1.25
+    assert p.ft_delay_steps == 2 and len(p.ft_bias) == 6 and p.task["ball_mass"] > config.task.ball_mass
     config.task.perturbation = "deploy"
     config_checks.validate(config)
     config.task.perturbation = "nope"
