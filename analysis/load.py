@@ -38,7 +38,7 @@ import pandas as pd
 ID_COLUMNS = ["label", "experiment", "group", "seed"]
 EPISODE_COLUMNS = [
     "seed", "episode", "steps", "return", "success", "violation", "left_entrance",
-    "recovery_steps", "progress_m", "sim_time_s", "wall_time_s",
+    "recovery_steps", "progress_m", "sim_time_s", "wall_time_s", "layout",
 ]
 STEP_COLUMNS = [
     "episode", "step", "px", "py", "pz", "fx", "fy", "fz", "tx", "ty", "tz",
@@ -290,7 +290,8 @@ def load_runs(runs_dir: str | os.PathLike) -> Runs:
         for file in sorted(trial.path.glob("evaluation_*.csv")):
             match = _POSTHOC_FILE.match(file.name) or _LEGACY_LAYOUT_FILE.match(file.name)
             frame = _tag(_read_csv(file), trial, label)
-            if not frame.empty:
+            if not frame.empty:  # the file name names the layout (rows may name it too)
+                frame = frame.drop(columns="layout", errors="ignore")
                 frame.insert(4, "layout", match.group(1))
                 frame.insert(5, "episodes_per_seed", len(frame))
             parts["layouts"].append(frame)
@@ -306,7 +307,8 @@ def load_runs(runs_dir: str | os.PathLike) -> Runs:
         evals=_concat(parts["evals"], EPISODE_COLUMNS + ["train_episode"]),
         evaluation=_concat(parts["evaluation"], EPISODE_COLUMNS),
         evaluation_layouts=_concat(parts["layouts"],
-                                   ["layout", "episodes_per_seed"] + EPISODE_COLUMNS),
+                                   ["layout", "episodes_per_seed"]
+                                   + [c for c in EPISODE_COLUMNS if c != "layout"]),
         steps=_concat(parts["steps"], STEP_COLUMNS),
         probe=_concat(parts["probe"], PROBE_COLUMNS),
         mazes=mazes,

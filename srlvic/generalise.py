@@ -39,7 +39,9 @@ OBSTACLES = ("ball", "box", "bolts")
 SEED_BASE = (2,)
 CONDITION_COLUMNS = ("condition", "factor", "value", "layout", "peg_radius", "obstacle",
                      "ball_count", "ball_mass", "obs_noise")
-COLUMNS = CONDITION_COLUMNS + records.EVALUATION_COLUMNS
+# The condition names the layout; the episode rows name it too (the same value, kept once).
+COLUMNS = CONDITION_COLUMNS + tuple(c for c in records.EVALUATION_COLUMNS
+                                    if c not in CONDITION_COLUMNS)
 
 
 def conditions(generated: int) -> list[tuple[str, Any, dict[str, Any]]]:

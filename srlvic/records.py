@@ -20,10 +20,11 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
-# S37: column orders, exactly as the spec lists them.
+# S37: column orders, exactly as the spec lists them, then `layout`: the name of the episode's maze
+# (gen:<n> under the gen:* family, which draws a new one every episode; D-GEN-4).
 EPISODE_COLUMNS: tuple[str, ...] = (
     "seed", "episode", "steps", "return", "success", "violation", "left_entrance",
-    "recovery_steps", "progress_m", "sim_time_s", "wall_time_s",
+    "recovery_steps", "progress_m", "sim_time_s", "wall_time_s", "layout",
 )
 EVAL_COLUMNS: tuple[str, ...] = EPISODE_COLUMNS + ("train_episode",)
 EVALUATION_COLUMNS: tuple[str, ...] = EPISODE_COLUMNS
@@ -198,6 +199,8 @@ class TrialRecords:
         self.episodes = read_csv_rows(self.trial_dir / EPISODES_CSV)
         self.evals = read_csv_rows(self.trial_dir / EVALS_CSV)
         self.steps = read_csv_rows(self.trial_dir / STEPS_CSV)
+        for row in self.episodes + self.evals:  # written before the layout column: unknown
+            row.setdefault("layout", "")
         return self
 
     def truncate(self, num_episodes: int) -> None:

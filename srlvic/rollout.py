@@ -110,7 +110,7 @@ def run_episode(
         "success": bool(info["success"]), "violation": bool(info["violation"]),
         "left_entrance": bool(info["left_entrance"]), "recovery_steps": recovery_steps,
         "progress_m": progress, "sim_time_s": float(info["sim_time_s"]),
-        "wall_time_s": time.perf_counter() - t0,
+        "wall_time_s": time.perf_counter() - t0, "layout": env.layout.name,
     }
     return EpisodeResult(row, step_rows)
 

@@ -122,3 +122,21 @@ def test_std_rl_vic_smoke(tmp_path):
     assert (ep["recovery_steps"] == 0).all() and summary["recovery_steps"] == 0
     assert not (tmp_path / "datasets").exists()
     assert pd.read_csv(trial / "steps.csv")["risk"].isna().all()
+
+
+def test_episodes_record_each_episodes_layout(tmp_path):
+    """D-GEN-4: under gen:* every training episode draws its own maze and episodes.csv names it;
+    a named layout is named on every row."""
+    config = smoke_config(tmp_path / "datasets", episodes=3, algorithm="sac")
+    config.task.layout = "gen:*"
+    config.protocol.final_test_episodes = 0
+    trial = tmp_path / "family" / "seed_3"
+    trainer.run_trial(config, trial)
+    names = pd.read_csv(trial / "episodes.csv")["layout"].tolist()
+    assert len(names) == 3 and all(n.startswith("gen:") for n in names), names
+    assert len(set(names)) == 3, names  # a new maze every episode
+    named = smoke_config(tmp_path / "datasets", episodes=2, algorithm="sac")
+    named.protocol.final_test_episodes = 0
+    trainer.run_trial(named, tmp_path / "named" / "seed_3")
+    assert set(pd.read_csv(tmp_path / "named" / "seed_3" / "episodes.csv")["layout"]) == {
+        "shape_1"}
