@@ -62,7 +62,8 @@ def task_config() -> ml_collections.ConfigDict:
     t.noslip_iterations = 10
     t.ball_priority = 1
     # S4: where the ball row starts, as centreline arc length (m); default 3.65 cm into shape_1's
-    # last straight, past the second curve (D-CAL-6: a row against a curve jams, docs/calibration.md).
+    # last straight, past the second curve (D-CAL-6: a row against a curve jams;
+    # docs/calibration.md).
     t.ball_start_s = 0.46
     t.ball_spacing = 0.042
     # S5: start 2 cm inside the entrance, uniform noise up to 5 mm (seeded).

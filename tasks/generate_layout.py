@@ -12,9 +12,9 @@ a draw until it
 - never comes back across itself: the centrelines of non-adjacent straights stay GAP apart, so
   their wall bands (channel half-width + wall thickness on each side) cannot overlap;
 - stays in front of the entrance (every vertex after the first at y >= GAP).
-The ball row starts `BALL_OFFSET` into the last straight (`ball_start_s`, as on shape_1; D-CAL-6) and the
-`num_points` offline points (S21) sit before each turn, behind the ball row and then spread along
-the rest of the centreline, never on the balls (D-GEN-3).
+The ball row starts `BALL_OFFSET` into the last straight (`ball_start_s`, as on shape_1; D-CAL-6)
+and the `num_points` offline points (S21) sit before each turn, behind the ball row and then
+spread along the rest of the centreline, never on the balls (D-GEN-3).
 
 `gen:<seed>` is such a layout as a layout name (generator defaults, built in memory; tasks.layouts
 resolves it); `gen:*` a new one every episode from the environment's seeded stream (D-GEN-4).
@@ -40,7 +40,7 @@ DEFAULT_LENGTH = 0.70  # m of centreline, as shape_1 (0.7035)
 DEFAULT_POINTS = 6  # S21 offline points (offline.num_points of the experiments)
 MIN_STRAIGHT = 0.10  # m; a straight between two turns needs > channel width for its inner face
 MIN_FIRST = 0.12  # m; the entrance straight (start 2 cm inside plus room before the first turn)
-MIN_BALL_STRAIGHT = 0.22  # m; the last straight holds the ball row and room to push it (shape_1: 0.28)
+MIN_BALL_STRAIGHT = 0.22  # m; the last straight: the ball row and room to push it (shape_1: 0.28)
 GAP = 0.10  # m between centrelines of non-adjacent straights (> 5 cm channel + 2 x 1 cm walls)
 BALL_OFFSET = 0.0365  # m from the last turn to the first ball centre (shape_1: 0.46 - 0.4235)
 BALL_ROW = 0.084  # m from the first to the last ball centre (3 balls, 4.2 cm apart; S4 defaults)

@@ -21,7 +21,8 @@ def _env(config, **task):
 
 def test_deploy_set_loads_and_validates(config):
     p = perturbations.load("deploy")
-    assert p.ft_delay_steps == 2 and len(p.ft_bias) == 6 and p.task["ball_mass"] > config.task.ball_mass
+    assert p.ft_delay_steps == 2 and len(p.ft_bias) == 6
+    assert p.task["ball_mass"] > config.task.ball_mass
     config.task.perturbation = "deploy"
     config_checks.validate(config)
     config.task.perturbation = "nope"
