@@ -53,7 +53,7 @@ def _close(a: list[dict[str, str]], b: list[dict[str, str]]) -> None:
     for ra, rb in zip(a, b, strict=True):
         assert ra.keys() == rb.keys()
         for k in ra:
-            if "." in ra[k] or "e" in ra[k]:
+            if k != "layout" and ("." in ra[k] or "e" in ra[k]):  # a float cell
                 assert float(ra[k]) == pytest.approx(float(rb[k]), rel=1e-9, abs=1e-12), k
             else:
                 assert ra[k] == rb[k], k
