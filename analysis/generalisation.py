@@ -49,12 +49,60 @@ def heatmap(csv_path: str | os.PathLike, png_path: str | os.PathLike, title: str
     os.replace(tmp, png_path)
 
 
+def policy_of(csv_path: Path, runs_dir: Path) -> str:
+    """The policy a matrix belongs to: its directory below runs_dir, less a trailing seed_<n>
+    (RUNS/matrix/gen-trained/seed_0/generalisation.csv -> 'matrix/gen-trained')."""
+    rel = csv_path.parent.relative_to(runs_dir)
+    if rel.name.startswith("seed_") and rel.name[5:].isdigit():
+        rel = rel.parent
+    return rel.as_posix() if rel.parts else "."
+
+
+def family(factor: str, value) -> str:
+    """A condition with the held-out generated layouts pooled into one family."""
+    if factor == "layout" and str(value).startswith("gen:"):
+        return "layout=generated"
+    return f"{factor}={value}"
+
+
+def compare(runs_dir: str | os.PathLike) -> pd.DataFrame:
+    """Every generalisation.csv under runs_dir side by side: one row per condition family, one
+    column per policy and seed plus one per policy pooled over its seeds; each cell reads
+    'successes/episodes (violations)'. Empty when there is no matrix."""
+    runs_dir = Path(runs_dir)
+    frames = []
+    for path in sorted(runs_dir.rglob(MATRIX_CSV)):
+        df = pd.read_csv(path)
+        df["policy"] = policy_of(path, runs_dir)
+        frames.append(df)
+    if not frames:
+        return pd.DataFrame()
+    df = pd.concat(frames, ignore_index=True)
+    df["family"] = [family(f, v) for f, v in zip(df["factor"], df["value"], strict=True)]
+    order = list(dict.fromkeys(df["family"]))
+
+    def cells(keys: list[str], name) -> pd.Series:
+        g = df.groupby(["family", *keys], sort=False)
+        s = g["success"].sum().astype(int).astype(str) + "/" + g.size().astype(str) + " (" \
+            + g["violation"].sum().astype(int).astype(str) + ")"
+        return s.unstack(keys).rename(columns=name)
+
+    per_seed = cells(["policy", "seed"], lambda c: c)
+    pooled = cells(["policy"], lambda c: c)
+    columns = {}
+    for policy in dict.fromkeys(df["policy"]):
+        for seed in sorted(df.loc[df["policy"] == policy, "seed"].unique()):
+            columns[f"{policy} s{seed}"] = per_seed[(policy, seed)]
+        columns[f"{policy} all"] = pooled[policy]
+    return pd.DataFrame(columns).reindex(order).rename_axis("condition").reset_index()
+
+
 def _table(df: pd.DataFrame) -> str:
     cols = list(df.columns)
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for row in df.itertuples(index=False):
-        lines.append("| " + " | ".join(f"{v:.2f}" if isinstance(v, float) else str(v)
-                                       for v in row) + " |")
+        lines.append("| " + " | ".join(("-" if v != v else f"{v:.2f}")  # NaN: no such cell
+                                       if isinstance(v, float) else str(v) for v in row) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -69,9 +117,14 @@ def report_section(runs_dir: str | os.PathLike, out_dir: str | os.PathLike) -> l
         for i, path in enumerate(matrices):
             df = pd.read_csv(path)
             png = f"generalisation_{i}.png"
-            heatmap(path, Path(out_dir) / png, title=str(path.parent.name))
+            heatmap(path, Path(out_dir) / png,
+                    title=f"{policy_of(path, Path(runs_dir))} {path.parent.name}")
             md.append(f"`{path}`\n\n![generalisation]({png})\n\n")
             md.append(_table(rates(df, ["factor", "value"])))
+        if len(matrices) > 1:
+            md.append("### All matrices side by side\n\nsuccesses/episodes (violations); "
+                      "`layout=generated` pools the held-out generated layouts.\n\n")
+            md.append(_table(compare(runs_dir)))
     transfers = sorted(Path(runs_dir).rglob(TRANSFER_CSV))
     if transfers:
         md.append("## Sim-to-sim transfer (S33)\n")
