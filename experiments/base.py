@@ -204,6 +204,10 @@ def offline_config() -> ml_collections.ConfigDict:
     o.point_noise = 0.005
     # S21: moves per visit to a point before the next reset to a point.
     o.moves_per_reset = 1
+    # D-GEN-9: on the generated family (task.layout=gen:*), the offline data come from this many
+    # generated layouts (drawn from offline.seed), each compiled once; 0 = a new layout at every
+    # reset (one model compile per reset). Ignored on a single layout.
+    o.family_layouts = 50
     # S22: pre-training updates of Q_risk and the recovery policy at batch 256.
     o.pretrain_updates = 10_000
     # Where datasets are cached (keyed by the collection config's hash, reused across seeds and

@@ -277,6 +277,7 @@ RULES: dict[str, Check] = {
     "offline.num_points": positive_int,
     "offline.point_noise": non_negative,
     "offline.moves_per_reset": positive_int,
+    "offline.family_layouts": non_negative_int,
     "offline.pretrain_updates": non_negative_int,
     "offline.dataset_dir": non_empty_str,
     "offline.seed": non_negative_int,

@@ -108,8 +108,7 @@ def ensure_offline_dataset(
         bar.refresh()
 
     try:
-        _, meta = offline.load_or_collect(config, dataset_dir,
-                                          lambda seed: rollout.make_env(config, seed), advance)
+        _, meta = offline.load_or_collect(config, dataset_dir, rollout.make_env, advance)
     finally:
         bar.close()
     print(f"[{config.name}] offline dataset: {meta['transitions']} transitions, "

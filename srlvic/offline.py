@@ -6,10 +6,17 @@ Observations are stored raw (environment units); the agent scales them when they
 so a change of observation scale never invalidates a dataset. A dataset is identified by the hash of
 its collection config (task + controller + the collection keys of `offline`) and cached under
 `offline.dataset_dir`, so every seed and every experiment with the same collection config reuses it.
+
+A task on the generated family (`task.layout=gen:*`) draws a new maze, and so compiles a new model,
+at every reset; with one move per reset that is one compile per transition. With
+`offline.family_layouts = K > 0` its offline data come instead from K generated layouts drawn from
+the dataset's seed, the transitions split equally between them and each model compiled once
+(D-GEN-9).
 """
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import io
 import json
@@ -24,12 +31,16 @@ import numpy as np
 
 from srlvic import records, rollout
 from srlvic.obs import ObsScaler
-from tasks.scripted_moves import collect
+from tasks.generate_layout import FAMILY
+from tasks.scripted_moves import collect, split_counts
 
 log = logging.getLogger(__name__)
 
 # The keys of config.offline that change what is collected (pre-training and caching keys do not).
 COLLECTION_KEYS = ("transitions", "num_points", "point_noise", "moves_per_reset", "seed")
+# Collection keys that only matter on the generated family (kept out of every other hash, so the
+# datasets of the named layouts keep their names).
+FAMILY_COLLECTION_KEYS = ("family_layouts",)
 # Task keys that only shape the reward: the scripted data stores no reward, so the reward variants
 # (S7) share one dataset.
 TASK_KEYS_NOT_COLLECTED = ("reward", "c_pos", "c_progress", "r_col", "r_ent", "r_goal")
@@ -47,11 +58,53 @@ def _plain(value: Any) -> Any:
 
 def collection_config(config) -> dict:
     """The part of a resolved config that determines the offline dataset (S21)."""
+    keys = COLLECTION_KEYS + (FAMILY_COLLECTION_KEYS if config.task.layout == FAMILY else ())
     return {
         "task": {k: v for k, v in _plain(config.task).items() if k not in TASK_KEYS_NOT_COLLECTED},
         "controller": _plain(config.controller),
-        "offline": {k: _plain(config.offline[k]) for k in COLLECTION_KEYS},
+        "offline": {k: _plain(config.offline[k]) for k in keys},
     }
+
+
+def family_layouts(config) -> list[str] | None:
+    """gen:* with offline.family_layouts = K > 0: the K layouts its offline data come from
+    (gen:<seed>, seeds drawn from offline.seed's own stream); None otherwise (D-GEN-9)."""
+    k = int(config.offline.family_layouts)
+    if config.task.layout != FAMILY or k == 0:
+        return None
+    seeds = np.random.default_rng([int(config.offline.seed), 2]).integers(2**31 - 1, size=k)
+    return [f"gen:{int(s)}" for s in seeds]
+
+
+def _collect_on(config, make_env, rng, on_progress) -> dict[str, np.ndarray]:
+    env = make_env(config, int(config.offline.seed))
+    try:
+        return collect(env, config.offline, rng, on_progress)
+    finally:
+        close = getattr(env, "close", None)
+        if close is not None:
+            close()
+
+
+def _collect(config, make_env, rng, on_progress) -> tuple[dict[str, np.ndarray], list[str] | None]:
+    """The scripted data of `config`: on its own layout (gen:*: a new one per reset), or split
+    equally over the layouts of `family_layouts` in their order, one environment each."""
+    layouts = family_layouts(config)
+    if layouts is None:
+        return _collect_on(config, make_env, rng, on_progress), None
+    total, parts, offset = int(config.offline.transitions), [], 0
+    for name, share in zip(layouts, split_counts(total, len(layouts)), strict=True):
+        if share == 0:
+            continue
+        cfg = copy.deepcopy(config)
+        with cfg.unlocked():
+            cfg.task.layout = name
+            cfg.offline.transitions = share
+        progress = None if on_progress is None else (
+            lambda done, _n, base=offset: on_progress(base + done, total))
+        parts.append(_collect_on(cfg, make_env, rng, progress))
+        offset += share
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}, layouts
 
 
 def collection_hash(config) -> str:
@@ -79,10 +132,12 @@ def load_dataset(path: str | os.PathLike) -> dict[str, np.ndarray]:
 
 
 def load_or_collect(
-    config, dataset_dir: str | os.PathLike, make_env: Callable[[int], Any],
+    config, dataset_dir: str | os.PathLike, make_env: Callable[[Any, int], Any],
     on_progress: Callable[[int, int], None] | None = None,
 ) -> tuple[dict[str, np.ndarray], dict]:
     """The cached dataset for `config`'s collection config, collected (and cached) if missing.
+
+    `make_env(config, seed)` builds the collection environment (`rollout.make_env`).
 
     Concurrency: two workers that miss the cache at once both collect the (identical, seeded)
     dataset and both rename a complete temp file onto the same name; the last rename wins and no
@@ -97,13 +152,7 @@ def load_or_collect(
                  meta["transitions"], meta["violations"])
         return load_dataset(npz), meta
     rng = np.random.default_rng(int(config.offline.seed))
-    env = make_env(int(config.offline.seed))
-    try:
-        data = collect(env, config.offline, rng, on_progress)
-    finally:
-        close = getattr(env, "close", None)
-        if close is not None:
-            close()
+    data, layouts = _collect(config, make_env, rng, on_progress)
     meta = {
         "hash": digest,
         "collection_config": collection_config(config),
@@ -114,6 +163,8 @@ def load_or_collect(
             int((data["point"] == i).sum()) for i in range(int(config.offline.num_points))
         ],
     }
+    if layouts is not None:
+        meta["layouts"] = layouts
     _save_npz(npz, data)
     records.write_json_atomic(sidecar, meta)
     log.info("offline dataset %s collected (%d transitions, %d violations)", npz,
@@ -177,7 +228,7 @@ def offline_stage(
     total = int(config.offline.transitions)
     on_stage("offline", {"cached": cached, "transitions": total, "path": str(npz)})
     data, meta = load_or_collect(
-        config, directory, lambda s: rollout.make_env(config, s),
+        config, directory, rollout.make_env,
         on_progress=lambda done, n: on_stage("collect", {"done": done, "total": n}),
     )
     scaler = ObsScaler.from_agent(a)

@@ -4,7 +4,9 @@
         [--set=task.reward=progress ...] [--launcher=local|submitit_local|slurm] [--workers=N]
 
 A study file (`experiments/studies/*.py`) defines `get_study(variant) -> dict` with
-- `name`; `experiments`: experiment file stems under experiments/; `variant`: their protocol
+- `name`; `experiments`: experiment file stems under experiments/, or entries
+  `{"experiment": stem, "suffix": s, "overrides": {...}}` (a cohort of its own: trial name
+  `<stem>-<variant>-<s>`, its overrides applied over the shared ones); `variant`: their protocol
   variant; `seeds`: '0-2' or '0,1,2';
 - `overrides`: dotted config paths -> values shared by every trial (`--set=path=value` adds more
   and wins);
@@ -33,6 +35,7 @@ from srlvic import cli, config_checks, identity, launchers, progress
 from srlvic import launch as L
 
 STUDY_KEYS = {"name", "experiments", "variant", "seeds", "overrides", "grid"}
+ENTRY_KEYS = {"experiment", "suffix", "overrides"}
 EXPERIMENTS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                "experiments")
 
@@ -71,6 +74,8 @@ def load_study(spec: str) -> dict[str, Any]:
     study = {"overrides": {}, "grid": {}, **study}
     if not study["experiments"] or isinstance(study["experiments"], str):
         raise cli.LaunchError(f"--study: {path}: 'experiments' must be a list of experiment stems")
+    for entry in study["experiments"]:
+        entry_parts(entry, path)
     for key, values in study["grid"].items():
         if isinstance(values, (str, bytes)) or not isinstance(values, Sequence) or not values:
             raise cli.LaunchError(f"--study: grid {key!r} must be a non-empty list of values")
@@ -123,6 +128,26 @@ def parse_sets(items: Sequence[str]) -> dict[str, str]:
     return out
 
 
+def entry_parts(entry: Any, path: str = "study") -> tuple[str, str, dict[str, Any]]:
+    """An `experiments` entry as (stem, suffix, overrides): a stem alone, or a cohort dict."""
+    if isinstance(entry, str):
+        return entry, "", {}
+    if not isinstance(entry, Mapping) or not isinstance(entry.get("experiment"), str) \
+            or set(entry) - ENTRY_KEYS:
+        raise cli.LaunchError(
+            f"--study: {path}: experiment entry {entry!r} must be a stem or a dict with keys "
+            f"'experiment' (a stem), optional 'suffix' and 'overrides'")
+    overrides = entry.get("overrides", {})
+    if not isinstance(overrides, Mapping):
+        raise cli.LaunchError(f"--study: {path}: overrides of {entry['experiment']!r} must be "
+                              f"a dict of dotted paths")
+    suffix = str(entry.get("suffix", ""))
+    if suffix and not all(c.isalnum() or c in "_." for c in suffix):
+        raise cli.LaunchError(f"--study: {path}: suffix {suffix!r} of {entry['experiment']!r}: "
+                              f"use letters, digits, '_' or '.' (it names a directory)")
+    return entry["experiment"], suffix, dict(overrides)
+
+
 def grid_points(grid: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
     keys = sorted(grid)
     return [dict(zip(keys, values, strict=True))
@@ -144,16 +169,18 @@ def experiment_config(stem: str, variant: str) -> ml_collections.ConfigDict:
 
 def resolve_trials(study: Mapping[str, Any], workdir: str, sets: Mapping[str, str]):
     """Every trial of the study as (config, trial_dir, state), all validated first."""
-    overrides = {**study["overrides"], **sets}
     seeds = L.parse_seeds(str(study["seeds"]))
     trials = []
-    for stem in study["experiments"]:
+    for entry in study["experiments"]:
+        stem, suffix, own = entry_parts(entry)
+        # Shared overrides, then the cohort's own, then --set, then the grid point.
+        overrides = {**study["overrides"], **own, **sets}
         for point in grid_points(study["grid"]):
             config = experiment_config(stem, study["variant"])
             for path, value in {**overrides, **point}.items():
                 set_path(config, path, value)
             with config.unlocked():
-                config.name = f"{config.name}{point_suffix(point)}"
+                config.name = f"{config.name}{'-' + suffix if suffix else ''}{point_suffix(point)}"
             try:
                 config_checks.validate(config)
                 L.resolve_scenario(config, {**overrides, **point})

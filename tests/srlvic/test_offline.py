@@ -31,6 +31,7 @@ def test_collection_hash_keys():
     other.seed = 5  # trial seed: one dataset serves every seed
     other.task.reward = "progress"  # reward variants (S7) share the data
     other.task.r_col = -1.0
+    other.offline.family_layouts = 3  # only the generated family draws layouts for its data
     assert offline.collection_hash(other) == h
     for mutate in (
         lambda x: setattr(x.offline, "transitions", 13),
@@ -46,7 +47,7 @@ def test_collection_hash_keys():
 def _make_env(config):
     from tasks.env import MazeEnv
 
-    return lambda seed: MazeEnv(config.task, config.controller, seed=seed)
+    return lambda cfg, seed: MazeEnv(cfg.task, cfg.controller, seed=seed)
 
 
 @pytest.mark.slow
@@ -63,7 +64,7 @@ def test_collect_cache_and_pretrain(tmp_path):
     # Each start (one move per reset) is its offline point plus uniform noise of at most
     # point_noise per axis, up to the IK's settling error (< 1 mm).
     assert config.offline.moves_per_reset == 1
-    points = np.asarray(_make_env(config)(0).layout.offline_points(6))
+    points = np.asarray(_make_env(config)(config, 0).layout.offline_points(6))
     dist = np.linalg.norm(data["obs"][:, 6:8] - points[data["point"]], axis=1)
     assert dist.max() < config.offline.point_noise * np.sqrt(2) + 1e-3, dist
     # Cached: no temp files, both files present, the same data reused without any environment.
@@ -72,7 +73,7 @@ def test_collect_cache_and_pretrain(tmp_path):
     sidecar = json.loads((tmp_path / f"offline_{meta['hash']}.json").read_text())
     assert sidecar["collection_config"]["offline"]["transitions"] == n
 
-    def no_env(seed):
+    def no_env(cfg, seed):
         raise AssertionError("cache miss")
 
     again, _ = offline.load_or_collect(config, tmp_path, no_env)
@@ -116,3 +117,49 @@ def test_collect_cache_and_pretrain(tmp_path):
                       (ag.recovery_policy.policy, twin.recovery_policy.policy)):
         for a, b in zip(mine.parameters(), ref.parameters(), strict=True):
             np.testing.assert_array_equal(a.detach().numpy(), b.detach().numpy())
+
+
+def test_family_collection_keys():
+    """gen:* data come from offline.family_layouts seeded layouts (D-GEN-9): the count is part of
+    its hash, the layouts depend on the dataset seed only, and 0 keeps a new layout per reset."""
+    gen = _config()
+    gen.task.layout = "gen:*"
+    h = offline.collection_hash(gen)
+    layouts = offline.family_layouts(gen)
+    assert len(layouts) == gen.offline.family_layouts and len(set(layouts)) == len(layouts)
+    assert all(name.startswith("gen:") and name != "gen:*" for name in layouts)
+    again = _config()
+    again.task.layout = "gen:*"
+    again.seed = 3
+    assert offline.family_layouts(again) == layouts
+    again.offline.family_layouts = 3
+    assert offline.collection_hash(again) != h and offline.family_layouts(again) == layouts[:3]
+    again.offline.family_layouts = 0
+    assert offline.family_layouts(again) is None
+    assert offline.family_layouts(_config()) is None  # a named layout: its own maze only
+
+
+@pytest.mark.slow
+def test_family_collection_splits_over_its_layouts(tmp_path):
+    config = _config(transitions=5)
+    config.task.layout = "gen:*"
+    config.offline.family_layouts = 2
+    built = []
+
+    def make_env(cfg, seed):
+        built.append(cfg.task.layout)
+        return _make_env(cfg)(cfg, seed)
+
+    data, meta = offline.load_or_collect(config, tmp_path, make_env)
+    layouts = offline.family_layouts(config)
+    assert built == layouts and meta["layouts"] == layouts
+    assert meta["transitions"] == 5 and data["obs"].shape == (5, 9)
+    # Transitions 0-2 start at the first layout's offline points, 3-4 at the second's (3 + 2).
+    from tasks.env import MazeEnv
+
+    for rows, name in ((slice(0, 3), layouts[0]), (slice(3, 5), layouts[1])):
+        cfg = _config()
+        cfg.task.layout = name
+        points = np.asarray(MazeEnv(cfg.task, cfg.controller, seed=0).layout.offline_points(6))
+        dist = np.linalg.norm(data["obs"][rows, 6:8] - points[data["point"][rows]], axis=1)
+        assert dist.max() < config.offline.point_noise * np.sqrt(2) + 1e-3, (name, dist)

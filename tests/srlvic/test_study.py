@@ -50,7 +50,8 @@ def test_every_study_file_resolves_validated(stem, tmp_path):
         study = S.load_study(f"experiments/studies/{stem}.py{variant}")
         trials = S.resolve_trials(study, str(tmp_path), {})
         assert len(trials) == len(study["experiments"]) * len(L.parse_seeds(study["seeds"]))
-        assert {c.name.split("-")[0] for c, _, _ in trials} == set(study["experiments"])
+        stems = {S.entry_parts(e)[0] for e in study["experiments"]}
+        assert {c.name.split("-")[0] for c, _, _ in trials} == stems
         assert all(state == "new" for *_, state in trials)
     assert not any(tmp_path.iterdir())  # resolving touches nothing
 
@@ -63,6 +64,33 @@ def test_grid_trials_get_names_of_their_own(tmp_path):
                                               "srl_vic-smoke-eps_risk0.6"]
     assert [c.agent.eps_risk for c, _, _ in trials] == [0.5, 0.6]
     assert all(c.task.reward == "progress" for c, _, _ in trials)
+
+
+def test_cohort_entries_get_their_own_overrides_and_names(tmp_path):
+    study = {"name": "c", "variant": "smoke", "seeds": "0", "overrides": {"task.reward": "paper"},
+             "grid": {}, "experiments": [
+                 "srl_vic",
+                 {"experiment": "srl_vic", "suffix": "gen",
+                  "overrides": {"task.layout": "gen:*", "task.reward": "progress"}}]}
+    trials = S.resolve_trials(study, str(tmp_path), {})
+    assert [c.name for c, _, _ in trials] == ["srl_vic-smoke", "srl_vic-smoke-gen"]
+    assert [c.task.layout for c, _, _ in trials] == ["shape_1", "gen:*"]
+    assert [c.task.reward for c, _, _ in trials] == ["paper", "progress"]
+    # --set wins over a cohort's own overrides.
+    again = S.resolve_trials(study, str(tmp_path), {"task.reward": "paper"})
+    assert [c.task.reward for c, _, _ in again] == ["paper", "paper"]
+
+
+@pytest.mark.parametrize("entry", [
+    {"experiment": "srl_vic", "suffix": "a/b"}, {"stem": "srl_vic"}, 3,
+    {"experiment": "srl_vic", "overrides": ["task.layout"]},
+])
+def test_bad_cohort_entries_are_refused(tmp_path, entry):
+    path = tmp_path / "bad.py"
+    path.write_text("def get_study(variant=None):\n    return {'name': 'b', 'variant': 'smoke', "
+                    f"'seeds': '0', 'experiments': ['srl_vic', {entry!r}]}}\n")
+    with pytest.raises(cli.LaunchError, match="experiment entry|suffix|overrides of"):
+        S.load_study(str(path))
 
 
 @pytest.mark.parametrize("args, match", [
