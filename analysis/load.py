@@ -245,7 +245,8 @@ def _config_row(trial: Trial, label: str, episodes: pd.DataFrame) -> dict[str, A
     name = trial.meta.get("name", trial.experiment)
     variant = trial.meta.get("variant") or config_value(cfg, "variant")
     if variant is None and "-" in str(name):
-        variant = str(name).rsplit("-", 1)[1]  # S36: name = '<file stem>-<variant>'
+        # S36: name = '<file stem>-<variant>[-<cohort suffix or grid point>...]'
+        variant = str(name).split("-")[1]
     # episodes.csv holds each episode's own wall time (S27), so an unfinished run's is their sum.
     summed_wall = float(episodes["wall_time_s"].sum()) if "wall_time_s" in episodes and len(
         episodes) else float("nan")

@@ -43,9 +43,21 @@ def config_dict(config: ml_collections.ConfigDict) -> dict[str, Any]:
     return _canonical(config.to_dict())
 
 
+def _identity_view(d: dict[str, Any]) -> dict[str, Any]:
+    """The config as its identity sees it: keys that only act under a condition are left out
+    where they cannot act, so adding them left the identity of every other trial as it was
+    (offline.family_layouts acts only on the generated family, D-GEN-9)."""
+    task, off = d.get("task", {}), d.get("offline", {})
+    if "family_layouts" in off and task.get("layout") != "gen:*":
+        d = {**d, "offline": {k: v for k, v in off.items() if k != "family_layouts"}}
+    return d
+
+
 def config_hash(config: ml_collections.ConfigDict | Mapping[str, Any]) -> str:
-    """sha256 of the canonical JSON of the whole resolved config, seed included (trial identity)."""
+    """sha256 of the canonical JSON of the whole resolved config, seed included (trial identity),
+    without the keys that cannot act on it (`_identity_view`)."""
     d = config_dict(config) if isinstance(config, ml_collections.ConfigDict) else _canonical(config)
+    d = _identity_view(d)
     text = json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 

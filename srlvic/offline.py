@@ -58,7 +58,9 @@ def _plain(value: Any) -> Any:
 
 def collection_config(config) -> dict:
     """The part of a resolved config that determines the offline dataset (S21)."""
-    keys = COLLECTION_KEYS + (FAMILY_COLLECTION_KEYS if config.task.layout == FAMILY else ())
+    # family_layouts = 0 collects as before the key existed (a new maze per reset): same hash.
+    pooled = config.task.layout == FAMILY and int(config.offline.family_layouts) > 0
+    keys = COLLECTION_KEYS + (FAMILY_COLLECTION_KEYS if pooled else ())
     return {
         "task": {k: v for k, v in _plain(config.task).items() if k not in TASK_KEYS_NOT_COLLECTED},
         "controller": _plain(config.controller),
@@ -67,7 +69,7 @@ def collection_config(config) -> dict:
 
 
 def family_layouts(config) -> list[str] | None:
-    """gen:* with offline.family_layouts = K > 0: the K layouts its offline data come from
+    """gen:* with offline.family_layouts = K > 0: the K layouts its offline data may come from
     (gen:<seed>, seeds drawn from offline.seed's own stream); None otherwise (D-GEN-9)."""
     k = int(config.offline.family_layouts)
     if config.task.layout != FAMILY or k == 0:
@@ -76,10 +78,10 @@ def family_layouts(config) -> list[str] | None:
     return [f"gen:{int(s)}" for s in seeds]
 
 
-def _collect_on(config, make_env, rng, on_progress) -> dict[str, np.ndarray]:
-    env = make_env(config, int(config.offline.seed))
+def _collect_on(config, make_env, rng, on_progress, counts=None, env_seed=None):
+    env = make_env(config, int(config.offline.seed) if env_seed is None else env_seed)
     try:
-        return collect(env, config.offline, rng, on_progress)
+        return collect(env, config.offline, rng, on_progress, counts=counts)
     finally:
         close = getattr(env, "close", None)
         if close is not None:
@@ -87,24 +89,32 @@ def _collect_on(config, make_env, rng, on_progress) -> dict[str, np.ndarray]:
 
 
 def _collect(config, make_env, rng, on_progress) -> tuple[dict[str, np.ndarray], list[str] | None]:
-    """The scripted data of `config`: on its own layout (gen:*: a new one per reset), or split
-    equally over the layouts of `family_layouts` in their order, one environment each."""
+    """The scripted data of `config`: on its own layout (gen:*: a new one per reset), or over the
+    layouts of `family_layouts` in their order, one environment each (seed offline.seed + its
+    index). The transitions are split equally over all (layout, point) pairs, layout by layout,
+    so the point indices' totals differ by at most one; layouts left without any are skipped.
+    Returns the data and the layouts that supplied it (None: the config's own layout)."""
     layouts = family_layouts(config)
     if layouts is None:
         return _collect_on(config, make_env, rng, on_progress), None
-    total, parts, offset = int(config.offline.transitions), [], 0
-    for name, share in zip(layouts, split_counts(total, len(layouts)), strict=True):
-        if share == 0:
+    total, points = int(config.offline.transitions), int(config.offline.num_points)
+    pairs = split_counts(total, len(layouts) * points)
+    parts, used, offset = [], [], 0
+    for index, name in enumerate(layouts):
+        counts = pairs[index * points:(index + 1) * points]
+        if sum(counts) == 0:
             continue
         cfg = copy.deepcopy(config)
         with cfg.unlocked():
             cfg.task.layout = name
-            cfg.offline.transitions = share
+            cfg.offline.transitions = sum(counts)
         progress = None if on_progress is None else (
             lambda done, _n, base=offset: on_progress(base + done, total))
-        parts.append(_collect_on(cfg, make_env, rng, progress))
-        offset += share
-    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}, layouts
+        parts.append(_collect_on(cfg, make_env, rng, progress, counts=counts,
+                                 env_seed=int(config.offline.seed) + index))
+        used.append(name)
+        offset += sum(counts)
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}, used
 
 
 def collection_hash(config) -> str:

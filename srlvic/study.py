@@ -73,7 +73,8 @@ def load_study(spec: str) -> dict[str, Any]:
                             f"--study: {path}: missing keys {sorted(missing)}")
     study = {"overrides": {}, "grid": {}, **study}
     if not study["experiments"] or isinstance(study["experiments"], str):
-        raise cli.LaunchError(f"--study: {path}: 'experiments' must be a list of experiment stems")
+        raise cli.LaunchError(f"--study: {path}: 'experiments' must be a list of experiment stems "
+                              f"or cohort dicts")
     for entry in study["experiments"]:
         entry_parts(entry, path)
     for key, values in study["grid"].items():
@@ -197,7 +198,7 @@ def resolve_trials(study: Mapping[str, Any], workdir: str, sets: Mapping[str, st
     names = [identity.trial_dir(workdir, c) for c, _, _ in trials]
     if len(set(names)) != len(names):
         raise cli.LaunchError("two trials of the study share a trial directory; give the "
-                            "experiments distinct names")
+                            "experiments distinct names (cohorts: distinct 'suffix' values)")
     return trials
 
 

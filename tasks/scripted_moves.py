@@ -38,8 +38,11 @@ def random_move(rng: np.random.Generator) -> np.ndarray:
 def collect(
     env, offline_cfg, rng: np.random.Generator,
     on_progress: Callable[[int, int], None] | None = None,
+    counts: list[int] | None = None,
 ) -> dict[str, np.ndarray]:
     """Runs the scripted collection of S21 on `env` and returns the transition arrays.
+
+    `counts` (one per offline point) overrides the equal split of `offline_cfg.transitions`.
 
     `mask` = 1 - terminated (violation, goal or entrance); a move that ends the episode (or hits
     the horizon) is followed by the next reset. `on_progress(done, total)` is called about every
@@ -47,7 +50,10 @@ def collect(
     """
     n_points = int(offline_cfg.num_points)
     points = np.asarray(env.layout.offline_points(n_points), dtype=np.float64)
-    counts = split_counts(int(offline_cfg.transitions), len(points))
+    if counts is None:
+        counts = split_counts(int(offline_cfg.transitions), len(points))
+    elif len(counts) != len(points):
+        raise ValueError(f"counts: {len(counts)} values for {len(points)} offline points")
     moves_per_reset = int(offline_cfg.moves_per_reset)
     noise = float(offline_cfg.point_noise)
     out: dict[str, list] = {k: [] for k in DATASET_FIELDS}

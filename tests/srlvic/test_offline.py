@@ -136,28 +136,35 @@ def test_family_collection_keys():
     assert offline.collection_hash(again) != h and offline.family_layouts(again) == layouts[:3]
     again.offline.family_layouts = 0
     assert offline.family_layouts(again) is None
+    per_reset = _config()  # the draw per reset collects as before the key existed: same name
+    per_reset.task.layout = "gen:*"
+    per_reset.offline.family_layouts = 7
+    assert offline.collection_hash(again) != offline.collection_hash(per_reset)
+    assert "family_layouts" not in offline.collection_config(again)["offline"]
     assert offline.family_layouts(_config()) is None  # a named layout: its own maze only
 
 
 @pytest.mark.slow
 def test_family_collection_splits_over_its_layouts(tmp_path):
-    config = _config(transitions=5)
+    config = _config(transitions=8)
     config.task.layout = "gen:*"
-    config.offline.family_layouts = 2
+    config.offline.family_layouts = 3
     built = []
 
     def make_env(cfg, seed):
-        built.append(cfg.task.layout)
+        built.append((cfg.task.layout, seed))
         return _make_env(cfg)(cfg, seed)
 
     data, meta = offline.load_or_collect(config, tmp_path, make_env)
     layouts = offline.family_layouts(config)
-    assert built == layouts and meta["layouts"] == layouts
-    assert meta["transitions"] == 5 and data["obs"].shape == (5, 9)
-    # Transitions 0-2 start at the first layout's offline points, 3-4 at the second's (3 + 2).
+    # 8 transitions over 3 x 6 (layout, point) pairs: layout 0 gets points 0-5, layout 1 points
+    # 0-1, layout 2 none (skipped); each environment has a seed of its own.
+    assert built == [(layouts[0], 0), (layouts[1], 1)] and meta["layouts"] == layouts[:2]
+    assert meta["transitions"] == 8 and data["obs"].shape == (8, 9)
+    assert meta["per_point"] == [2, 2, 1, 1, 1, 1]
     from tasks.env import MazeEnv
 
-    for rows, name in ((slice(0, 3), layouts[0]), (slice(3, 5), layouts[1])):
+    for rows, name in ((slice(0, 6), layouts[0]), (slice(6, 8), layouts[1])):
         cfg = _config()
         cfg.task.layout = name
         points = np.asarray(MazeEnv(cfg.task, cfg.controller, seed=0).layout.offline_points(6))

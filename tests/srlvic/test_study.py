@@ -66,6 +66,19 @@ def test_grid_trials_get_names_of_their_own(tmp_path):
     assert all(c.task.reward == "progress" for c, _, _ in trials)
 
 
+def test_committed_study_trials_keep_their_identity():
+    """Config keys added later that cannot act on a trial (offline.family_layouts off gen:*)
+    leave its hash alone: the committed progress study still resolves as finished, and the
+    generalisation study's shape_1 cohort is the same trials (D-GEN-8, D-GEN-9)."""
+    runs = "results/quick/progress"
+    quick = S.resolve_trials(S.load_study("experiments/studies/quick.py"), runs,
+                             {"task.reward": "progress"})
+    assert [state for *_, state in quick] == ["done"] * 12
+    gen = S.resolve_trials(S.load_study("experiments/studies/generalisation.py"), runs, {})
+    assert [(c.name, state) for c, _, state in gen if state == "done"] == [
+        ("srl_vic-quick", "done")] * 3
+
+
 def test_cohort_entries_get_their_own_overrides_and_names(tmp_path):
     study = {"name": "c", "variant": "smoke", "seeds": "0", "overrides": {"task.reward": "paper"},
              "grid": {}, "experiments": [
