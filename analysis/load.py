@@ -121,7 +121,11 @@ def _read_csv(path: Path) -> pd.DataFrame:
 
 
 def config_hash(config: Any) -> str:
-    """srlvic.identity.config_hash of a config as stored in config.json (plain JSON data)."""
+    """srlvic.identity.config_hash of a config as stored in config.json (plain JSON data): keys
+    that cannot act are left out as there (offline.family_layouts off gen:*, D-GEN-9)."""
+    task, off = config.get("task", {}), config.get("offline", {})
+    if "family_layouts" in off and task.get("layout") != "gen:*":
+        config = {**config, "offline": {k: v for k, v in off.items() if k != "family_layouts"}}
     text = json.dumps(config, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()
 
