@@ -18,15 +18,14 @@ The final test (S29) is read from `evaluation.csv` only (the trainer's record). 
 .csv`) and go to `evaluation_layouts` with `layout` and `episodes_per_seed` columns.
 
 A trial whose config.json cannot be read, or whose `config_hash` does not match its `config`, is
-left out and listed in `Runs.excluded` with the reason. The hash is recomputed as
-`srlvic.identity.config_hash` documents it: sha256 of the JSON of the resolved config with sorted
-keys, separators (",", ":") and no NaN (tests/srlvic/test_launch.py checks that both agree).
+left out and listed in `Runs.excluded` with the reason. The hash is recomputed by
+`analysis.confighash`, the definition `srlvic.identity.config_hash` also uses
+(tests/srlvic/test_launch.py checks that both agree).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import os
 import re
@@ -34,6 +33,8 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
+
+from analysis import confighash
 
 ID_COLUMNS = ["label", "experiment", "group", "seed"]
 EPISODE_COLUMNS = [
@@ -121,13 +122,8 @@ def _read_csv(path: Path) -> pd.DataFrame:
 
 
 def config_hash(config: Any) -> str:
-    """srlvic.identity.config_hash of a config as stored in config.json (plain JSON data): keys
-    that cannot act are left out as there (offline.family_layouts off gen:*, D-GEN-9)."""
-    task, off = config.get("task", {}), config.get("offline", {})
-    if "family_layouts" in off and task.get("layout") != "gen:*":
-        config = {**config, "offline": {k: v for k, v in off.items() if k != "family_layouts"}}
-    text = json.dumps(config, sort_keys=True, separators=(",", ":"), allow_nan=False)
-    return hashlib.sha256(text.encode()).hexdigest()
+    """srlvic.identity.config_hash of a config as stored in config.json (plain JSON data)."""
+    return confighash.config_hash(config)
 
 
 def _config_problem(path: Path) -> str | None:

@@ -9,7 +9,6 @@ the config and final agents of a finished trial.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import subprocess
@@ -20,6 +19,7 @@ from typing import Any
 
 import ml_collections
 
+from analysis import confighash
 from srlvic import records
 from srlvic.cli import LaunchError
 
@@ -43,23 +43,11 @@ def config_dict(config: ml_collections.ConfigDict) -> dict[str, Any]:
     return _canonical(config.to_dict())
 
 
-def _identity_view(d: dict[str, Any]) -> dict[str, Any]:
-    """The config as its identity sees it: keys that only act under a condition are left out
-    where they cannot act, so adding them left the identity of every other trial as it was
-    (offline.family_layouts acts only on the generated family, D-GEN-9)."""
-    task, off = d.get("task", {}), d.get("offline", {})
-    if "family_layouts" in off and task.get("layout") != "gen:*":
-        d = {**d, "offline": {k: v for k, v in off.items() if k != "family_layouts"}}
-    return d
-
-
 def config_hash(config: ml_collections.ConfigDict | Mapping[str, Any]) -> str:
     """sha256 of the canonical JSON of the whole resolved config, seed included (trial identity),
-    without the keys that cannot act on it (`_identity_view`)."""
+    without the keys that cannot act on it (`analysis.confighash`, shared with the analysis)."""
     d = config_dict(config) if isinstance(config, ml_collections.ConfigDict) else _canonical(config)
-    d = _identity_view(d)
-    text = json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False)
-    return hashlib.sha256(text.encode()).hexdigest()
+    return confighash.config_hash(d)
 
 
 def trial_dir(workdir: str, config: ml_collections.ConfigDict) -> str:

@@ -1,0 +1,28 @@
+"""The trial identity hash (S36) of a config as plain JSON data, shared by the launcher
+(`srlvic.identity.config_hash`) and the analysis, which imports no training code.
+
+sha256 of the JSON of the resolved config with sorted keys, separators (",", ":") and no NaN,
+without the keys that cannot act on it (`identity_view`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Any
+
+
+def identity_view(config: dict[str, Any]) -> dict[str, Any]:
+    """The config as its identity sees it: keys that act only under a condition are left out
+    where they cannot act, so adding them left the identity of every other trial as it was
+    (offline.family_layouts acts only on the generated family, D-GEN-9)."""
+    task, off = config.get("task", {}), config.get("offline", {})
+    if "family_layouts" in off and task.get("layout") != "gen:*":
+        config = {**config, "offline": {k: v for k, v in off.items() if k != "family_layouts"}}
+    return config
+
+
+def config_hash(config: dict[str, Any]) -> str:
+    text = json.dumps(identity_view(config), sort_keys=True, separators=(",", ":"),
+                      allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
