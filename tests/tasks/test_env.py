@@ -202,6 +202,19 @@ def test_export_xml_cli(tmp_path):
     assert bad.returncode == 2 and "layout" in bad.stderr.strip().splitlines()[-1]
 
 
+def test_importing_the_task_keeps_library_deprecation_warnings_quiet():
+    # dm_control.composer turns every DeprecationWarning on for the process; tasks.maze_task
+    # takes that back, so a library's deprecation (here from the json module) stays silent.
+    code = ("import warnings, json\n"
+            "import tasks.env\n"
+            "warnings.warn_explicit('old api', DeprecationWarning, 'x.py', 1, module='json')\n"
+            "print('ok')")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr
+    assert "DeprecationWarning" not in res.stderr, res.stderr
+
+
 @pytest.mark.parametrize("layout", ["shape_1", "shape_2", "shape_3", "complex"])
 def test_every_layout_resets_at_entrance_and_offline_points(config, layout):
     env = make(config, layout=layout)
