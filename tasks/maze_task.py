@@ -17,7 +17,6 @@ with the height and vertical orientation fixed; the impedance law (tasks.control
 from __future__ import annotations
 
 import collections
-import warnings
 
 import mujoco
 import numpy as np
@@ -29,12 +28,6 @@ from tasks.control import ImpedanceController, denormalise_action, stiffness_pro
 from tasks.maze import MazeArena
 from tasks.panda import HOME_QPOS, Panda
 from tasks.peg import ContactWrench, Peg
-
-# Importing dm_control.composer runs warnings.simplefilter('always', DeprecationWarning) for the
-# whole process, so every library's deprecation warnings (torch's, 14 lines per trial worker)
-# print in every run. Take that one filter back out: Python's defaults and the user's -W apply.
-_COMPOSER_FILTER = ("always", None, DeprecationWarning, None, 0)
-warnings.filters[:] = [f for f in warnings.filters if f != _COMPOSER_FILTER]
 
 VIOLATION_SIGNALS = ("end", "window_mean", "step_max")
 REWARDS = ("paper", "progress")
