@@ -22,7 +22,7 @@ from dm_control import composer
 from tasks.maze_task import MazeTask
 
 # Importing dm_control.composer runs warnings.simplefilter('always', DeprecationWarning) for the
-# whole process, so every library's deprecation warnings (torch's, 14 lines per trial worker)
+# whole process, so every library's deprecation warnings (torch's, 14 per trial worker)
 # print in every run. Take that one filter back out: Python's defaults and the user's -W apply.
 _COMPOSER_FILTER = ("always", None, DeprecationWarning, None, 0)
 warnings.filters[:] = [f for f in warnings.filters if f != _COMPOSER_FILTER]

@@ -203,7 +203,7 @@ def test_export_xml_cli(tmp_path):
 
 
 def test_importing_the_task_keeps_library_deprecation_warnings_quiet():
-    # dm_control.composer turns every DeprecationWarning on for the process; tasks.maze_task
+    # dm_control.composer turns every DeprecationWarning on for the process; tasks.env
     # takes that back, so a library's deprecation (here from the json module) stays silent.
     code = ("import warnings, json\n"
             "import tasks.env\n"
