@@ -42,9 +42,9 @@ def task_config() -> ml_collections.ConfigDict:
     # the larger of a pair; 1.0 = MuJoCo's default). The balls have priority 1, so every pair with
     # a ball keeps the ball's friction. docs/calibration.md, D-CAL-5.
     t.peg_friction = 0.3
-    # S4: three heavy movable balls (B-CAL); mass by tasks.calibrate, D-CAL-4/D-CAL-6: at 1.5 kg on
-    # the last straight a K = 300 follower needs 266 actions to push them to the goal (never inside
-    # the quick horizon of 150) while K = 1000 with 3 cm moves gets there in 30 at 12.9 N.
+    # S4: three heavy movable balls (B-CAL) in the middle of the maze, in front of its second curve
+    # (D-CAL-7): the floor's rolling resistance makes moving the row a force threshold that K = 300
+    # (at most K x dp_max = 9 N) cannot reach and K = 1000 passes from about 15 N on.
     t.ball_count = 3
     # S4 / S34: what fills the ball_count slots: 'ball' (the paper's training task), 'box' or
     # 'bolts' (a pile of small bolts per slot, as in the paper's real test); tasks/obstacles.py,
@@ -52,8 +52,16 @@ def task_config() -> ml_collections.ConfigDict:
     t.obstacle = "ball"
     t.ball_mass = 1.5
     t.ball_radius = 0.02
-    t.ball_friction = (0.3, 0.005, 0.005)
+    # Ball friction (sliding, torsional, rolling): it governs the ball-wall, ball-ball and
+    # ball-peg pairs (priority); smooth walls, so the row slides round the curve (D-CAL-7).
+    t.ball_friction = (0.1, 0.005, 0.0001)
     t.ball_condim = 6
+    # The maze floor (sliding, torsional, rolling), condim and priority. Its priority above the
+    # balls' makes it govern the ball-floor pairs: rolling resistance 6 mm, a heavy ball on a
+    # rubber mat (D-CAL-7). Priority 0 with (1, 0.005, 0.0001) and condim 3 is MuJoCo's default.
+    t.floor_friction = (0.3, 0.005, 0.006)
+    t.floor_condim = 6
+    t.floor_priority = 2
     # Friction model of every contact (MuJoCo option): cone 'pyramidal' | 'elliptic', impratio,
     # and noslip iterations (0 = MuJoCo's soft friction, which lets a ball creep under a push
     # below its friction limit; D-CAL-3, docs/calibration.md).
@@ -61,10 +69,11 @@ def task_config() -> ml_collections.ConfigDict:
     t.impratio = 1.0
     t.noslip_iterations = 10
     t.ball_priority = 1
-    # S4: where the ball row starts, as centreline arc length (m); default 3.65 cm into shape_1's
-    # last straight, past the second curve (D-CAL-6: a row against a curve jams;
-    # docs/calibration.md).
-    t.ball_start_s = 0.46
+    # S4: where the ball row starts, as centreline arc length (m): shape_1's middle straight, the
+    # front ball 3.95 cm before the second curve, the whole row in the middle third of the path
+    # (D-CAL-7; layouts with their own `ball_start_s` follow the same rule, tasks/layouts.py
+    # middle_row_start). The D-CAL-6 row past the second curve is the scenario 'paper_straight'.
+    t.ball_start_s = 0.30
     t.ball_spacing = 0.042
     # S5: start 2 cm inside the entrance, uniform noise up to 5 mm (seeded).
     t.start_offset = 0.02

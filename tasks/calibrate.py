@@ -12,6 +12,9 @@
 1c. Balls, to the goal: the scripted follower (tasks.follow) at constant K = 1000 must reach the
     goal without a violation in at most 100 actions for some move size; at K = 300 no move size
     in {1, 1.5, 2, 3} cm may reach it within 500 actions (S4 a-c).
+1e. The ball row (D-CAL-7, tasks/ball_facts.py): every ball centre in the middle third of the path
+    with a curve ahead of the row, and the push window: the pushes K x dp (K = 1000, 500 actions)
+    that take the row to the goal without a violation, at least 8 N wide.
 1d. Random actions (1000, seeded, resets on termination): NaN, fraction of physics steps with a
     torque at its limit, max joint speed / Franka limit, max peg penetration, peg outside the
     channel.
@@ -26,7 +29,7 @@ import json
 import numpy as np
 from absl import app, flags
 
-from tasks import cli
+from tasks import ball_facts, cli
 from tasks.follow import follow
 
 # Fact 1c: the follower's move sizes, and its action limits at K = 1000 and K = 300.
@@ -203,6 +206,8 @@ def calibrate(config, random_n: int = 1000, offline_moves: int = 40_000) -> dict
         ],
         "wall_push": [wall_push(task_cfg, controller_cfg, k) for k in (300.0, 1000.0)],
         "follower": follower_grid(task_cfg, controller_cfg, float(config.agent.gamma)),
+        "ball_row": ball_facts.row_position(task_cfg),
+        "push_window": ball_facts.push_window(task_cfg, controller_cfg, float(config.agent.gamma)),
         "random_actions": random_actions(task_cfg, controller_cfg, random_n),
         "force_threshold_n": task_cfg.force_threshold,
     }
@@ -232,6 +237,19 @@ def _table(res: dict) -> str:
                 f"{r['actions']} actions, furthest {r['furthest_progress_m']:.3f} m, end |F| max "
                 f"{r['end_force_max_n']:.1f} N"
             )
+    row = res["ball_row"]
+    lo, hi = row["middle_third_m"]
+    lines.append(f"ball row on {row['layout']}: centres {row['ball_centres_s_m']} m, middle third "
+                 f"{lo:.3f}-{hi:.3f} m: {'inside' if row['in_middle_third'] else 'NOT inside'}; "
+                 f"turns ahead {row['turns_ahead_s_m']}")
+    w = res["push_window"]
+    lines.append(f"push window (K = {w['k']:.0f}, dp = push / K, {w['actions']} actions):")
+    for p in w["runs"]:
+        outcome = "goal" if p["success"] else "violation" if p["violation"] else "no goal"
+        lines.append(f"  {p['push_n']:4.1f} N: {outcome} after {p['steps']} actions, furthest "
+                     f"{p['furthest_progress_m']:.3f} m, end |F| max {p['end_force_max_n']:.1f} N")
+    span = "none" if w["window_n"] is None else f"{w['window_n'][0]:.0f}-{w['window_n'][1]:.0f} N"
+    lines.append(f"  window {span}, width {w['width_n']:.0f} N")
     r = res["random_actions"]
     lines.append(
         f"random actions: {r['actions']} in {r['episodes']} episodes, nan={r['nan']}, torque at "

@@ -12,9 +12,10 @@ a draw until it
 - never comes back across itself: the centrelines of non-adjacent straights stay GAP apart, so
   their wall bands (channel half-width + wall thickness on each side) cannot overlap;
 - stays in front of the entrance (every vertex after the first at y >= GAP).
-The ball row starts `BALL_OFFSET` into the last straight (`ball_start_s`, as on shape_1; D-CAL-6)
-and the `num_points` offline points (S21) sit before each turn, behind the ball row and then
-spread along the rest of the centreline, never on the balls (D-GEN-3).
+The ball row sits in the middle third of the path, its front ball `ROW_TURN_GAP` before the last
+turn there (`tasks.layouts.middle_row_start`, as on shape_1; D-CAL-7; a draw where no turn allows
+it is drawn again), and the `num_points` offline points (S21) sit before each turn, behind the
+ball row and then spread along the rest of the centreline, never on the balls (D-GEN-3).
 
 `gen:<seed>` is such a layout as a layout name (generator defaults, built in memory; tasks.layouts
 resolves it); `gen:*` a new one every episode from the environment's seeded stream (D-GEN-4).
@@ -31,7 +32,7 @@ import numpy as np
 
 from tasks import layouts
 from tasks.layout_geometry import closest_non_adjacent
-from tasks.layouts import Layout, LayoutError, check_layout
+from tasks.layouts import Layout, LayoutError, check_layout, middle_row_start
 
 # Generator defaults: part of what the name gen:<seed> means, so they live here and not in an
 # experiment file (a changed config default would silently change every gen:<seed>; D-GEN-1).
@@ -42,7 +43,6 @@ MIN_STRAIGHT = 0.10  # m; a straight between two turns needs > channel width for
 MIN_FIRST = 0.12  # m; the entrance straight (start 2 cm inside plus room before the first turn)
 MIN_BALL_STRAIGHT = 0.22  # m; the last straight: the ball row and room to push it (shape_1: 0.28)
 GAP = 0.10  # m between centrelines of non-adjacent straights (> 5 cm channel + 2 x 1 cm walls)
-BALL_OFFSET = 0.0365  # m from the last turn to the first ball centre (shape_1: 0.46 - 0.4235)
 BALL_ROW = 0.084  # m from the first to the last ball centre (3 balls, 4.2 cm apart; S4 defaults)
 BALL_CLEAR = 0.045  # m of centreline between a ball centre and an offline point (2 cm + 1.5 cm peg)
 TURN_POINT = 0.035  # m before a turn: the offline point "at the turn" (shape_1: 0.24 vs 0.2735)
@@ -150,7 +150,9 @@ def generate_spec(seed: int, turns: int = DEFAULT_TURNS, length: float = DEFAULT
         straights = _draw_straights(rng, turns, length)
         dirs = [str(t) for t in rng.choice(["left", "right"], size=turns)]
         straights = [round(s, 4) for s in straights]
-        if _acceptable(centreline(straights, dirs)):
+        ball_start = (middle_row_start(np.cumsum(straights)[:-1], sum(straights), BALL_ROW)
+                      if turns else round(0.5 * (sum(straights) - BALL_ROW), 4))
+        if ball_start is not None and _acceptable(centreline(straights, dirs)):
             break
     else:
         raise GenerationError(f"no layout with {turns} turns and {length} m fits the workspace "
@@ -161,8 +163,6 @@ def generate_spec(seed: int, turns: int = DEFAULT_TURNS, length: float = DEFAULT
         segments.append({"straight": s})
         if i < turns:
             segments.append({"turn": dirs[i]})
-    ball_start = sum(straights[:-1]) + BALL_OFFSET if turns else round(0.43 * length, 3)
-    ball_start = round(ball_start, 4)
     return {
         "name": name if name is not None else f"gen:{int(seed)}",
         "description": (f"generated: python -m tasks.generate_layout --seed={int(seed)} "

@@ -30,6 +30,9 @@ class MazeArena(composer.Arena):
         wall_height: float,
         physics_timestep: float,
         wall_friction: float,
+        floor_friction=(1.0, 0.005, 0.0001),
+        floor_condim: int = 3,
+        floor_priority: int = 0,
         name: str = "maze",
     ) -> None:
         super()._build(name=name)
@@ -44,8 +47,12 @@ class MazeArena(composer.Arena):
         root.option.integrator = "implicitfast"
         root.visual.headlight.ambient = (0.4, 0.4, 0.4)
         root.worldbody.add("light", pos=(0.5, 0.0, 2.0), dir=(0, 0, -1))
+        # The maze floor: its friction (sliding, torsional, rolling), condim and priority. With a
+        # priority above the balls' it governs the ball-floor pairs: the floor's rolling
+        # resistance is what a push must overcome to move a ball (D-CAL-7).
         self._table = root.worldbody.add(
             "geom", name="table", type="box", rgba=(0.55, 0.45, 0.35, 1), contype=1, conaffinity=6,
+            friction=tuple(floor_friction), condim=int(floor_condim), priority=int(floor_priority),
         )
         self._maze_body = root.worldbody.add("body", name="maze", pos=tuple(self.origin))
         self._wall_height, self._wall_friction = wall_height, wall_friction

@@ -71,7 +71,8 @@ class MazeTask(composer.Task):
                                  else task_cfg.layout)
         self._arena = MazeArena(self.layout, task_cfg.maze_origin, task_cfg.table_height,
                                 task_cfg.wall_height, task_cfg.physics_timestep,
-                                task_cfg.peg_friction)
+                                task_cfg.peg_friction, task_cfg.floor_friction,
+                                task_cfg.floor_condim, task_cfg.floor_priority)
         if np.any(self._offset):  # the maze sits where the robot does not expect it
             self._arena.set_offset(self._offset)
         root = self._arena.mjcf_model

@@ -1,0 +1,76 @@
+"""The ball-row facts of the calibration (S4, D-CAL-7), shared by `tasks.calibrate` and the tests.
+
+- Where the row sits: every ball centre inside the middle third of the path, and the turn the
+  pushed row has to pass (`row_position`).
+- The push window: the scripted follower at constant K = 1000 with move sizes dp = P / K, for a
+  list of pushes P = K x dp (N), each at the paper's 500-action horizon. The window is the widest
+  run of consecutive pushes that take the row to the goal without a violation (`push_window`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tasks.follow import follow
+from tasks.generate_layout import load_layout
+
+# Pushes (N) of the window scan: K = 1000 with dp = 1.0 ... 2.5 cm.
+WINDOW_PUSHES = (10.0, 12.0, 14.0, 15.0, 16.0, 18.0, 20.0, 22.0, 24.0, 25.0)
+WINDOW_K = 1000.0
+WINDOW_ACTIONS = 500
+
+
+def row_position(task_cfg) -> dict:
+    """The ball centres (arc length, m) of `task_cfg`'s layout, the middle third of its path,
+    and the turns between the rear ball and the goal."""
+    lay = load_layout(task_cfg.layout, task_cfg.channel_width, task_cfg.wall_thickness,
+                      task_cfg.corner_chamfer)
+    s0 = lay.ball_start_s if lay.ball_start_s is not None else float(task_cfg.ball_start_s)
+    centres = [round(s0 + i * float(task_cfg.ball_spacing), 4)
+               for i in range(int(task_cfg.ball_count))]
+    lo, hi = lay.length / 3, 2 * lay.length / 3
+    ahead = [round(float(t), 4) for t in lay.turn_s if centres and t > centres[-1]]
+    return {
+        "layout": lay.name,
+        "length_m": round(lay.length, 4),
+        "middle_third_m": [round(lo, 4), round(hi, 4)],
+        "ball_centres_s_m": centres,
+        "in_middle_third": bool(centres) and all(lo <= c <= hi for c in centres),
+        "turns_ahead_s_m": ahead,
+        "passes_a_curve": bool(ahead),
+    }
+
+
+def push_window(task_cfg, controller_cfg, gamma: float, pushes=WINDOW_PUSHES,
+                k: float = WINDOW_K, actions: int = WINDOW_ACTIONS, on_push=None) -> dict:
+    """Follower runs at constant `k` with dp = P / k for every push P; the window is the widest
+    run of consecutive pushes that reach the goal without a violation (module docstring).
+    `on_push(i, n, result)` is called after each run (progress display)."""
+    runs = []
+    for i, p in enumerate(pushes):
+        dp = float(p) / k
+        if dp > task_cfg.dp_max + 1e-12:
+            raise ValueError(f"push {p} N at K = {k:g} needs dp {dp:.4f} m > task.dp_max")
+        r = follow(task_cfg, controller_cfg, k=k, dp=dp, actions=actions, gamma=gamma)
+        runs.append({"push_n": float(p), "dp_m": round(dp, 5), "steps": r["steps"],
+                     "success": r["success"], "violation": r["violation"],
+                     "furthest_progress_m": r["furthest_progress_m"],
+                     "end_force_max_n": r["end_force_max_n"]})
+        if on_push is not None:
+            on_push(i, len(pushes), runs[-1])
+    ok = np.array([r["success"] and not r["violation"] for r in runs])
+    best, best_len, i = (None, None), 0, 0
+    while i < len(ok):
+        if ok[i]:
+            j = i
+            while j + 1 < len(ok) and ok[j + 1]:
+                j += 1
+            if j - i + 1 > best_len:
+                best, best_len = (runs[i]["push_n"], runs[j]["push_n"]), j - i + 1
+            i = j + 1
+        else:
+            i += 1
+    lo, hi = best
+    return {"k": float(k), "actions": int(actions), "runs": runs,
+            "window_n": [lo, hi] if lo is not None else None,
+            "width_n": float(hi - lo) if lo is not None else 0.0}
