@@ -1,5 +1,10 @@
 """The ball-row facts of the calibration (S4, D-CAL-7), shared by `tasks.calibrate` and the tests.
 
+    python -m tasks.ball_facts [--config.task.scenario=paper_straight] [--json]
+
+prints the row's position, the scripted follower at constant K = 1000 (100 actions) and K = 300
+(500 actions) for every move size, and the push window (about 5 min on one core).
+
 - Where the row sits: every ball centre inside the middle third of the path, and the turn the
   pushed row has to pass (`row_position`).
 - The push window: the scripted follower at constant K = 1000 with move sizes dp = P / K, for a
@@ -9,8 +14,13 @@
 
 from __future__ import annotations
 
-import numpy as np
+import json
+import sys
 
+import numpy as np
+from absl import app, flags
+
+from tasks import cli
 from tasks.follow import follow
 from tasks.generate_layout import load_layout
 
@@ -74,3 +84,71 @@ def push_window(task_cfg, controller_cfg, gamma: float, pushes=WINDOW_PUSHES,
     return {"k": float(k), "actions": int(actions), "runs": runs,
             "window_n": [lo, hi] if lo is not None else None,
             "width_n": float(hi - lo) if lo is not None else 0.0}
+
+
+def facts(config, on_run=None) -> dict:
+    """Every ball-row fact of `config` (module docstring); `on_run(label)` after each run."""
+    from tasks.calibrate import FOLLOW_ACTIONS_K300, FOLLOW_ACTIONS_K1000, FOLLOW_DPS
+
+    task, ctrl, gamma = config.task, config.controller, float(config.agent.gamma)
+    out = {"scenario": task.scenario, "row": row_position(task), "follower": []}
+    for k, actions in ((1000.0, FOLLOW_ACTIONS_K1000), (300.0, FOLLOW_ACTIONS_K300)):
+        for dp in FOLLOW_DPS:
+            r = follow(task, ctrl, k=k, dp=dp, actions=actions, gamma=gamma)
+            out["follower"].append({key: r[key] for key in (
+                "k", "dp_m", "actions", "steps", "success", "violation",
+                "furthest_progress_m", "end_force_max_n")})
+            if on_run is not None:
+                on_run(f"follower K={k:.0f} dp={100 * dp:.1f} cm")
+    out["push_window"] = push_window(
+        task, ctrl, gamma,
+        on_push=None if on_run is None else lambda i, n, r: on_run(f"push {r['push_n']:.0f} N"))
+    return out
+
+
+def table(res: dict) -> str:
+    row = res["row"]
+    lo, hi = row["middle_third_m"]
+    lines = [f"scenario {res['scenario']}, layout {row['layout']}: ball centres "
+             f"{row['ball_centres_s_m']} m; middle third {lo:.3f}-{hi:.3f} m "
+             f"({'inside' if row['in_middle_third'] else 'not inside'}); turns ahead of the "
+             f"row {row['turns_ahead_s_m']}",
+             "follower   K  dp(cm)  actions  outcome     steps  furthest(m)  end|F|max(N)"]
+    for r in res["follower"]:
+        outcome = "goal" if r["success"] else "violation" if r["violation"] else "no goal"
+        lines.append(f"        {r['k']:5.0f} {100 * r['dp_m']:6.1f} {r['actions']:8d}  "
+                     f"{outcome:10s} {r['steps']:5d} {r['furthest_progress_m']:11.3f} "
+                     f"{r['end_force_max_n']:12.1f}")
+    w = res["push_window"]
+    lines.append(f"push window, K = {w['k']:.0f}, dp = push / K, {w['actions']} actions:")
+    for p in w["runs"]:
+        outcome = "goal" if p["success"] else "violation" if p["violation"] else "no goal"
+        lines.append(f"  {p['push_n']:4.1f} N: {outcome} after {p['steps']} actions, furthest "
+                     f"{p['furthest_progress_m']:.3f} m, end |F| max {p['end_force_max_n']:.1f} N")
+    span = "none" if w["window_n"] is None else f"{w['window_n'][0]:.0f}-{w['window_n'][1]:.0f} N"
+    lines.append(f"  window {span}, width {w['width_n']:.0f} N")
+    return "\n".join(lines)
+
+
+def main(argv):
+    if len(argv) > 1:
+        cli.fail(f"unexpected arguments: {argv[1:]}")
+    config = cli.resolved_config()
+    total = 2 * 4 + len(WINDOW_PUSHES)
+    done = [0]
+
+    def on_run(label):
+        done[0] += 1
+        print(f"[{done[0]}/{total}] {label}", file=sys.stderr, flush=True)
+
+    try:
+        res = facts(config, on_run)
+    except (ValueError, KeyError, AttributeError, TypeError) as err:
+        cli.fail(str(err))
+    print(json.dumps(res) if flags.FLAGS.json else table(res))
+
+
+if __name__ == "__main__":
+    flags.DEFINE_bool("json", False, "Print one JSON object instead of the table.")
+    cli.define_config_flag()
+    app.run(main, flags_parser=cli.flags_parser)

@@ -3,7 +3,7 @@
 
 import pytest
 
-from tasks import calibrate
+from tasks import ball_facts, calibrate
 from tasks.follow import follow
 
 
@@ -31,25 +31,61 @@ def test_offline_violation_rate_near_the_papers(config):
     assert res["rate"] < 0.015, res
 
 
+def _with(config, **task):
+    with config.task.unlocked():
+        for k, v in task.items():
+            setattr(config.task, k, v)
+    return config
+
+
+@pytest.mark.parametrize("layout", ["shape_1", "shape_2", "shape_3", "complex", "gen:0", "gen:7"])
+def test_ball_row_sits_in_the_middle_third_before_a_curve(config, layout):
+    """1e (D-CAL-7): every ball centre inside the middle third of the path, a curve ahead."""
+    row = ball_facts.row_position(_with(config, layout=layout).task)
+    assert row["in_middle_third"] and row["passes_a_curve"], row
+    assert len(row["ball_centres_s_m"]) == config.task.ball_count
+
+
+def test_ball_row_rule_can_fail(config):
+    """The D-CAL-6 row (past shape_1's last curve) is outside the middle third."""
+    row = ball_facts.row_position(_with(config, ball_start_s=0.46).task)
+    assert not row["in_middle_third"] and not row["passes_a_curve"], row
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("dp", [0.02, 0.03])
-def test_k1000_follower_pushes_the_balls_to_the_goal(config, dp):
-    """1c (D-CAL-6): at K = 1000 the follower pushes the balls along the last straight and reaches
-    the goal within 100 actions, every end-of-action sample under the threshold."""
+@pytest.mark.parametrize("dp", [0.018, 0.02])
+def test_k1000_follower_pushes_the_balls_round_the_curve(config, dp):
+    """1c (D-CAL-7): at K = 1000 the follower pushes the row round the second curve and reaches
+    the goal within 100 actions, every end-of-action sample at most 20 N (5 N under the limit)."""
     ok = follow(config.task, config.controller, k=1000.0, dp=dp, actions=100, gamma=0.9)
     assert ok["success"] and not ok["violation"], ok
-    assert ok["end_force_max_n"] < config.task.force_threshold
+    assert ok["end_force_max_n"] <= config.task.force_threshold - 5.0, ok
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("dp", [0.015, 0.03])
+@pytest.mark.parametrize("dp", calibrate.FOLLOW_DPS)
 def test_k300_follower_is_stuck_at_the_balls(config, dp):
-    """1c (D-CAL-6): at K = 300 the follower cannot push the balls to the goal inside the quick
-    horizon (150 actions): it ends within 12 cm of where the ball row started (the goal is 24 cm
-    past it), never violating."""
-    res = follow(config.task, config.controller, k=300.0, dp=dp, actions=150, gamma=0.9)
+    """1c (D-CAL-7): at K = 300 (at most K x dp_max = 9 N) no move size takes the row to the goal
+    within the paper's 500 actions, and none violates: the follower ends in the ball row."""
+    res = follow(config.task, config.controller, k=300.0, dp=dp, actions=500, gamma=0.9)
     assert not res["success"] and not res["violation"], res
-    assert res["furthest_progress_m"] < config.task.ball_start_s + 0.12, res
+    row = ball_facts.row_position(config.task)
+    assert res["furthest_progress_m"] < row["ball_centres_s_m"][-1], (res, row)
+
+
+@pytest.mark.slow
+def test_push_window_is_at_least_8_n_wide(config):
+    """1e (D-CAL-7): pushes K x dp from 13 to 21 N at K = 1000 all take the row to the goal
+    within 500 actions without a violation: a window a learner can find."""
+    w = ball_facts.push_window(config.task, config.controller, 0.9, pushes=(13.0, 17.0, 21.0))
+    assert w["width_n"] >= 8.0, w
+
+
+@pytest.mark.slow
+def test_push_window_can_be_empty(config):
+    """The window scan reports no window when the pushes cannot move the row (K = 1000 at 5 N)."""
+    w = ball_facts.push_window(config.task, config.controller, 0.9, pushes=(5.0,), actions=60)
+    assert w["window_n"] is None and w["width_n"] == 0.0, w
 
 
 @pytest.mark.slow
