@@ -14,7 +14,7 @@ from srlvic import config_checks
 from tasks import generate_layout as gen
 from tasks.follow import follow
 from tasks.generate_layout import load_layout
-from tasks.layouts import Layout, LayoutError, check_layout
+from tasks.layouts import ROW_TURN_GAP, Layout, LayoutError, check_layout
 
 GEOMETRY = (0.05, 0.01, 0.03)  # base.py channel width, wall thickness, chamfer
 SEEDS = range(100)
@@ -63,9 +63,10 @@ def test_every_generated_layout_is_valid_and_inside_the_workspace():
         assert len(lay.turn_s) == gen.DEFAULT_TURNS
         assert len(spec["offline_points_s"]) == gen.DEFAULT_POINTS
         assert all(gen.in_workspace(v) for v in lay.centreline)
-        # The ball row sits on the last straight, past the last turn, with room to push (D-CAL-6).
-        row_end = spec["ball_start_s"] + 2 * 0.042 + 0.02
-        assert lay.turn_s[-1] < spec["ball_start_s"] and row_end < lay.length - 0.05
+        # The ball row sits in the middle third, its front ball 3.95 cm before a turn (D-CAL-7).
+        front = spec["ball_start_s"] + 2 * 0.042
+        assert lay.length / 3 <= spec["ball_start_s"] and front <= 2 * lay.length / 3
+        assert any(abs(t - front - ROW_TURN_GAP) < 1e-3 for t in lay.turn_s), (spec, lay.turn_s)
         shapes.add("".join(s["turn"][0] for s in spec["segments"] if "turn" in s))
     assert len(shapes) >= 2  # not one shape over and over
 
