@@ -74,6 +74,34 @@ def test_k300_follower_is_stuck_at_the_balls(config, dp):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("layout", ["shape_2", "shape_3", "complex"])
+def test_other_layouts_separate_the_stiffnesses(config, layout):
+    """1c on every named layout (D-CAL-7): K = 1000 with 1.8 cm moves takes its middle-third row
+    to the goal within 100 actions without a violation; K = 300 with 3 cm moves does not reach it
+    within 500."""
+    _with(config, layout=layout)
+    hard = follow(config.task, config.controller, k=1000.0, dp=0.018, actions=100, gamma=0.9)
+    assert hard["success"] and not hard["violation"], hard
+    soft = follow(config.task, config.controller, k=300.0, dp=0.03, actions=500, gamma=0.9)
+    assert not soft["success"] and not soft["violation"], soft
+
+
+@pytest.mark.slow
+def test_paper_straight_is_the_earlier_task(config):
+    """The scenario 'paper_straight' rebuilds the D-CAL-6 task (row past the second curve, the
+    balls' own friction on MuJoCo's default floor): K = 1000 with 3 cm moves reaches the goal in
+    30 actions at 12.85 N, as before D-CAL-7."""
+    from tasks.scenarios import apply_scenario
+
+    with config.task.unlocked():
+        config.task.scenario = "paper_straight"
+        apply_scenario(config.task)
+    res = follow(config.task, config.controller, k=1000.0, dp=0.03, actions=100, gamma=0.9)
+    assert res["success"] and res["steps"] == 30, res
+    assert res["end_force_max_n"] == pytest.approx(12.85, abs=0.3), res
+
+
+@pytest.mark.slow
 def test_push_window_is_at_least_8_n_wide(config):
     """1e (D-CAL-7): pushes K x dp from 13 to 21 N at K = 1000 all take the row to the goal
     within 500 actions without a violation: a window a learner can find."""
