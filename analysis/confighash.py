@@ -19,6 +19,10 @@ def identity_view(config: dict[str, Any]) -> dict[str, Any]:
     task, off = config.get("task", {}), config.get("offline", {})
     if "family_layouts" in off and task.get("layout") != "gen:*":
         config = {**config, "offline": {k: v for k, v in off.items() if k != "family_layouts"}}
+    agent = config.get("agent", {})
+    if agent.get("constraint_capacity", None) == 0:  # 0 = as before the key existed (D-REL-9)
+        config = {**config, "agent": {k: v for k, v in agent.items()
+                                      if k != "constraint_capacity"}}
     return config
 
 

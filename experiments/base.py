@@ -164,6 +164,9 @@ def agent_config() -> ml_collections.ConfigDict:
     a.learn_alpha = False
     a.warmup_steps = 100
     a.replay_capacity = 1_000_000
+    # D-REL-9: the constraint buffer's own capacity (Recovery RL's separate safe replay size);
+    # 0 = agent.replay_capacity. It must hold offline.transitions (config_checks).
+    a.constraint_capacity = 0
     # S20: gradient updates per environment step (SAC and, with recovery, Q_risk + recovery policy).
     a.updates_per_step = 10
     # S19: fixed observation scales, never running statistics: obs / scale for

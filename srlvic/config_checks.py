@@ -256,6 +256,7 @@ RULES: dict[str, Check] = {
     "agent.learn_alpha": boolean,
     "agent.warmup_steps": non_negative_int,
     "agent.replay_capacity": positive_int,
+    "agent.constraint_capacity": non_negative_int,
     "agent.updates_per_step": positive_int,
     "agent.force_scale": positive,
     "agent.torque_scale": positive,
@@ -356,6 +357,8 @@ def _cross_checks(flat: dict[str, Any]) -> None:
     if points is not None and listed is not None and points != listed:
         _fail("offline.num_points", points,
               f"must be {listed}: the offline points layout {flat['task.layout']!r} lists (S21)")
+    from srlvic import bounds  # the arm's reach, the constraint buffer (D-REL-6, D-REL-9)
+    bounds.check(flat, layout_dir(), _fail)
 
 
 def _most_transitions(flat: dict[str, Any]) -> int | None:

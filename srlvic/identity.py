@@ -149,7 +149,11 @@ def trial_state(path: str, config: ml_collections.ConfigDict) -> str:
                 "use another --workdir or config.name, or delete that trial directory"
             )
     if os.path.exists(os.path.join(path, DONE_FILE)):
-        return "done"
+        # A Recovery RL trial is finished with its probe (S30): without probe.csv it resumes to
+        # write it (D-REL-5).
+        probe = (config.agent.algorithm == "recovery_rl"
+                 and int(config.protocol.probe_actions) > 0)
+        return "resume" if probe and not os.path.exists(os.path.join(path, "probe.csv")) else "done"
     return "resume"
 
 

@@ -30,24 +30,31 @@ from typing import Any
 
 import ml_collections
 
-from srlvic import config_checks
+from srlvic import config_checks, interrupt
+from srlvic.bounds import MAX_SEEDS
 from srlvic.cli import LaunchError, check_writable_dir, fail, last_line, run_app
 from srlvic.identity import trial_dir, trial_state
 from srlvic.launchers import (
+    check_offline_dataset,
     check_resumable,
     ensure_offline_dataset,
     run_inline,
-    run_pool,
     run_submitit,
+    stop_line,
 )
+from srlvic.pool import BatchStopped, run_pool
 from srlvic.progress import format_duration, summary_line
 
 LAUNCHERS = ("local", "slurm", "submitit_local")
 
 
 def parse_seeds(text: str) -> list[int]:
-    """'0,1,2', '0-2' or a mix ('0-2,5'); each seed a non-negative integer, no duplicates."""
+    """'0,1,2', '0-2' or a mix ('0-2,5'); each seed a non-negative integer, no duplicates, at
+    most bounds.MAX_SEEDS of them (counted before a range is expanded; D-REL-6)."""
     seeds: list[int] = []
+    most = MAX_SEEDS
+    too_many = LaunchError(f"--seeds={text!r}: {most} seeds at most in one launch or study "
+                           f"(srlvic.bounds.MAX_SEEDS); split the range into batches")
     try:
         for part in text.split(","):
             part = part.strip()
@@ -55,11 +62,15 @@ def parse_seeds(text: str) -> list[int]:
                 lo, hi = (int(x) for x in part.split("-", 1))
                 if lo > hi:
                     raise ValueError
+                if len(seeds) + hi - lo + 1 > most:
+                    raise too_many
                 seeds.extend(range(lo, hi + 1))
             else:
                 seeds.append(int(part))
     except ValueError:
         raise LaunchError(f"--seeds={text!r}: must be seeds like 0,1,2 or 0-2") from None
+    if len(seeds) > most:
+        raise too_many
     if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds) or not seeds:
         raise LaunchError(
             f"--seeds={text!r}: must be distinct non-negative integers like 0,1,2 or 0-2"
@@ -156,6 +167,7 @@ def _resolve(argv: Sequence[str]):
         if state == "resume":
             check_resumable(path)
         trials.append((cfg, path, state))
+    check_offline_dataset(config, trials[0][1])
     return config, trials
 
 
@@ -178,27 +190,12 @@ def main(argv: Sequence[str]) -> None:
             to_run.append((cfg, path))
     if not to_run:
         return
+    interrupt.install()  # one SIGINT / SIGTERM stops the launch (D-REL-1)
     start = time.time()
     if len(to_run) == 1 and FLAGS.launcher == "local" and FLAGS.seeds is None:
-        from srlvic.checkpoints import CheckpointError
-        from srlvic.lock import LockError
-
-        cfg, path = to_run[0]
-        try:
-            results = {0: run_inline(cfg, path, FLAGS.progress)}
-        except (LockError, CheckpointError) as e:  # lost a race since the checks in _resolve
-            fail(str(e))
-    elif FLAGS.launcher == "local":
-        ensure_offline_dataset(*to_run[0], show_progress=FLAGS.progress)
-        workers = FLAGS.workers or min(os.cpu_count() or 1, len(to_run))
-        results = run_pool(to_run, min(workers, len(to_run)), FLAGS.progress)
+        results = {0: _run_inline(*to_run[0], FLAGS.progress)}
     else:
-        if FLAGS.launcher == "submitit_local":  # on Slurm the first job to miss the cache collects
-            ensure_offline_dataset(*to_run[0])
-        folder = os.path.join(FLAGS.workdir, "submitit", config.name)
-        results = run_submitit(to_run, FLAGS.launcher, folder, FLAGS.slurm_partition,
-                               FLAGS.slurm_time_min, FLAGS.slurm_cpus,
-                               wait=FLAGS.launcher == "submitit_local" or FLAGS.slurm_wait)
+        results = _run_batch(config, to_run, FLAGS)
         if results is None:
             return
     failed = [i for i, r in results.items() if isinstance(r, BaseException)]
@@ -211,6 +208,61 @@ def main(argv: Sequence[str]) -> None:
                   file=sys.stderr)
     if failed:
         sys.exit(1)
+
+
+def _run_inline(cfg: ml_collections.ConfigDict, path: str, show_progress: bool) -> Any:
+    from srlvic.checkpoints import CheckpointError
+    from srlvic.lock import LockError
+    from srlvic.records import DiskFull
+
+    try:
+        return run_inline(cfg, path, show_progress)
+    except (LockError, CheckpointError, DiskFull) as e:  # a race since _resolve; a full disk
+        fail(str(e))
+    except interrupt.Interrupted as e:
+        print(f"[{cfg.name}] seed {cfg.seed}: {e}, stopped in {path} (LOCK released); relaunch "
+              "the same command to resume from its last checkpoint", file=sys.stderr)
+        sys.exit(e.exit_code)
+
+
+def _run_batch(config: ml_collections.ConfigDict, to_run, FLAGS) -> dict[int, Any] | None:
+    """A batch of seeds: the local pool or submitit, under the batch's lock (D-REL-4); a stop
+    signal or a full disk ends it with one line (exit 128 + signal, or 2)."""
+    from srlvic.lock import BATCH_LOCK_FILE, LockError, TrialLock
+    from srlvic.records import DiskFull
+
+    batch_lock = None
+    if FLAGS.launcher != "slurm" or FLAGS.slurm_wait:
+        batch_lock = TrialLock(os.path.join(FLAGS.workdir, config.name), file=BATCH_LOCK_FILE,
+                               what=f"a launch of {config.name}",
+                               reason="two launches of one batch would run the same trials")
+        try:
+            batch_lock.acquire()
+        except LockError as e:
+            fail(str(e))
+    try:
+        if FLAGS.launcher == "local":
+            ensure_offline_dataset(*to_run[0], show_progress=FLAGS.progress)
+            workers = FLAGS.workers or min(os.cpu_count() or 1, len(to_run))
+            return run_pool(to_run, min(workers, len(to_run)), FLAGS.progress)
+        if FLAGS.launcher == "submitit_local":  # on Slurm the first job to miss the cache collects
+            ensure_offline_dataset(*to_run[0])
+        folder = os.path.join(FLAGS.workdir, "submitit", config.name)
+        return run_submitit(to_run, FLAGS.launcher, folder, FLAGS.slurm_partition,
+                            FLAGS.slurm_time_min, FLAGS.slurm_cpus,
+                            wait=FLAGS.launcher == "submitit_local" or FLAGS.slurm_wait)
+    except BatchStopped as stop:
+        print(f"{'error: ' if stop.cause else ''}{stop_line(stop, to_run)}", file=sys.stderr)
+        sys.exit(stop.exit_code)
+    except DiskFull as e:  # the offline dataset, before the batch fans out
+        fail(str(e))
+    except interrupt.Interrupted as e:
+        print(f"[{config.name}] {e} before any trial started; relaunch the same command",
+              file=sys.stderr)
+        sys.exit(e.exit_code)
+    finally:
+        if batch_lock is not None:
+            batch_lock.release()
 
 
 def run() -> None:

@@ -12,6 +12,7 @@ from typing import Any
 
 import ml_collections
 
+from srlvic import interrupt
 from srlvic.cli import LaunchError, quiet_library_logs
 from srlvic.identity import config_dict, prepare_trial, tuples
 from srlvic.progress import TrialView, format_duration, summary_line
@@ -28,6 +29,21 @@ def check_resumable(path: str) -> None:
         raise LaunchError(str(e)) from None
 
 
+def _note(path: str, message: str) -> None:
+    """A warning line in the trial's log.txt, in the trainer's format (after its handler left)."""
+    import logging
+
+    handler = logging.FileHandler(os.path.join(path, "log.txt"))
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    logger = logging.getLogger(__name__)
+    logger.addHandler(handler)
+    try:
+        logger.warning(message)
+    finally:
+        logger.removeHandler(handler)
+        handler.close()
+
+
 def run_one(
     config_data: dict[str, Any],
     path: str,
@@ -36,21 +52,41 @@ def run_one(
 ) -> dict[str, Any]:
     """Runs (or resumes) one trial under its lock; importable, so pool and submitit workers can
     call it. Returns the trainer's summary plus `trial_dir`, `run_wall_s` (this run, offline stage
-    and probe included) and `offline_wall_s` (when this run did the offline stage)."""
+    and probe included) and `offline_wall_s` (when this run did the offline stage).
+
+    The probe (S30) of a Recovery RL trial runs before the trainer writes DONE, so DONE is the
+    last record (D-REL-5); a finished trial without its probe.csv (an older run) gets it here.
+    A stop signal (`interrupt.Interrupted`) leaves a line in log.txt and releases the lock."""
     import logging
 
     from srlvic import trainer
     from srlvic.lock import TrialLock
+    from srlvic.probe import PROBE_CSV, probe_critic, probe_run
 
     start = time.perf_counter()
     config = ml_collections.ConfigDict(tuples(config_data))
     stage = on_stage or (lambda name, info: None)
     offline_s: list[float] = []
+    counters: dict[str, Any] = {}
+    probe_file = os.path.join(path, PROBE_CSV)
+    # S30: the safety-critic probe belongs to every finished Recovery RL trial (probe.csv).
+    wants_probe = (config.agent.algorithm == "recovery_rl"
+                   and int(config.protocol.probe_actions) > 0)
 
     def staged(name: str, info: dict) -> None:
         if name == "offline_done":
             offline_s.append(float(info["seconds"]))
         stage(name, info)
+
+    def progressed(c: Mapping[str, Any]) -> None:
+        counters.update(c)
+        if progress is not None:
+            progress(c)
+
+    def probe(agents) -> None:
+        if not os.path.exists(probe_file):
+            stage("probe", {"actions": int(config.protocol.probe_actions)})
+            probe_critic(path, config, agents.safety_critic)
 
     def warn(message: str) -> None:
         if on_stage is not None:
@@ -61,20 +97,38 @@ def run_one(
     # The trainer logs to the trial's log.txt; keep the console for the progress bars.
     logging.getLogger("srlvic").propagate = False
     with TrialLock(path, warn=warn):
-        prepare_trial(config, path)
-        summary = dict(trainer.run_trial(config, path, progress=progress, on_stage=staged) or {})
-        # S30: the safety-critic probe belongs to every finished Recovery RL trial (probe.csv).
-        if (not summary.get("stopped") and config.agent.algorithm == "recovery_rl"
-                and int(config.protocol.probe_actions) > 0
-                and not os.path.exists(os.path.join(path, "probe.csv"))):
-            from srlvic.probe import probe_run
-
-            stage("probe", {"actions": int(config.protocol.probe_actions)})
-            probe_run(path)
+        try:
+            prepare_trial(config, path)
+            summary = dict(trainer.run_trial(config, path, progress=progressed, on_stage=staged,
+                                             before_done=probe if wants_probe else None) or {})
+            if not summary.get("stopped") and wants_probe and not os.path.exists(probe_file):
+                stage("probe", {"actions": int(config.protocol.probe_actions)})
+                probe_run(path)
+        except interrupt.Interrupted as e:
+            done = counters.get("episodes")
+            at = f" after {done} training episodes" if done is not None else ""
+            _note(path, f"{e}{at}: stopped; the next launch resumes from the last checkpoint")
+            raise
     summary.update(trial_dir=path, run_wall_s=time.perf_counter() - start)
     if offline_s:
         summary["offline_wall_s"] = offline_s[0]
     return summary
+
+
+def check_offline_dataset(config: ml_collections.ConfigDict, path: str) -> None:
+    """LaunchError if the cached offline dataset a Recovery RL trial would reuse does not match
+    its sidecar (content hash, row count) or cannot be read: checked before any work."""
+    if config.agent.algorithm != "recovery_rl":
+        return
+    from srlvic import offline
+
+    npz, sidecar = offline.dataset_paths(offline.dataset_dir(config, path),
+                                         offline.collection_hash(config))
+    if npz.exists() and sidecar.exists():
+        try:
+            offline.verified_dataset(npz, sidecar)
+        except offline.DatasetError as e:
+            raise LaunchError(str(e)) from None
 
 
 def ensure_offline_dataset(
@@ -116,37 +170,38 @@ def ensure_offline_dataset(
           file=sys.stderr)
 
 
-# Set in each pool worker by _init_worker: the queue the worker reports its progress on.
-_QUEUE = None
+def _submitit_task(config_data: dict[str, Any], path: str,
+                   watch: tuple[int, str | None] | None = None) -> dict[str, Any]:
+    """One trial as a submitit job. A stop signal or a full disk comes back as a marker dict
+    (submitit would turn the exception into text); `watch` = the launcher's (pid, start): the
+    job stops once that process is gone (submitit-local jobs, D-REL-2)."""
+    import signal
 
-
-def _init_worker(queue, threads: int) -> None:
-    global _QUEUE
-    _QUEUE = queue
     import torch
 
-    torch.set_num_threads(threads)
+    from srlvic.records import DiskFull
 
-
-def _pool_task(config_data: dict[str, Any], path: str, key: int) -> dict[str, Any]:
-    def report(counters: Mapping[str, Any]) -> None:
-        if _QUEUE is not None:
-            _QUEUE.put((key, "episode", dict(counters)))
-
-    def stage(name: str, info: dict) -> None:
-        if _QUEUE is not None:
-            _QUEUE.put((key, "stage", (name, dict(info))))
-
-    quiet_library_logs()
-    return run_one(config_data, path, progress=report, on_stage=stage)
-
-
-def _submitit_task(config_data: dict[str, Any], path: str) -> dict[str, Any]:
-    import torch
-
+    interrupt.install((signal.SIGTERM,))  # SIGINT: left as inherited (ignored when local)
+    if watch is not None:
+        interrupt.watch_parent(*watch)
     torch.set_num_threads(int(config_data["agent"]["torch_threads"]))
     quiet_library_logs()
-    return run_one(config_data, path)
+    try:
+        return run_one(config_data, path)
+    except interrupt.Interrupted as e:
+        return {"interrupted": e.signum, "trial_dir": path}
+    except DiskFull as e:
+        return {"disk_full": [e.path, e.needed, e.free], "trial_dir": path}
+
+
+def _job_result(value: Any) -> Any:
+    from srlvic.records import DiskFull
+
+    if isinstance(value, Mapping) and "interrupted" in value:
+        return interrupt.Interrupted(int(value["interrupted"]))
+    if isinstance(value, Mapping) and "disk_full" in value:
+        return DiskFull(*value["disk_full"])
+    return value
 
 
 def run_inline(config: ml_collections.ConfigDict, path: str, show_progress: bool) -> dict[str, Any]:
@@ -155,61 +210,6 @@ def run_inline(config: ml_collections.ConfigDict, path: str, show_progress: bool
         return run_one(config_dict(config), path, progress=view.episode, on_stage=view.stage)
     finally:
         view.close()
-
-
-def run_pool(
-    trials: Sequence[tuple[ml_collections.ConfigDict, str]], workers: int, show_progress: bool
-) -> dict[int, dict[str, Any] | BaseException]:
-    """Local process pool (spawn: no forked torch/MuJoCo state), one tqdm line per trial.
-    Results are keyed by the trial's index in `trials` (a study runs several experiments with
-    the same seeds)."""
-    import multiprocessing as mp
-    import queue as queue_module
-    from concurrent.futures import ProcessPoolExecutor
-
-    ctx = mp.get_context("spawn")
-    q = ctx.Queue()
-    threads = int(trials[0][0].agent.torch_threads)
-    views = {i: TrialView(cfg, i, show_progress) for i, (cfg, _) in enumerate(trials)}
-
-    def dispatch(item) -> None:
-        key, kind, payload = item
-        if kind == "episode":
-            views[key].episode(payload)
-        else:
-            views[key].stage(*payload)
-
-    results: dict[int, dict[str, Any] | BaseException] = {}
-    os.environ.setdefault("OMP_NUM_THREADS", str(threads))  # inherited by the spawned workers
-    try:
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                                 initargs=(q, threads)) as pool:
-            futures = {
-                pool.submit(_pool_task, config_dict(cfg), path, i): i
-                for i, (cfg, path) in enumerate(trials)
-            }
-            pending = set(futures)
-            while pending:
-                try:
-                    dispatch(q.get(timeout=0.5))
-                except queue_module.Empty:
-                    pass
-                for fut in [f for f in pending if f.done()]:
-                    pending.discard(fut)
-                    key = futures[fut]
-                    try:
-                        results[key] = fut.result()
-                    except BaseException as e:  # a failed trial must not stop its siblings
-                        results[key] = e
-            while True:  # counters still in the queue after the last result
-                try:
-                    dispatch(q.get_nowait())
-                except queue_module.Empty:
-                    break
-    finally:
-        for view in views.values():
-            view.close()
-    return results
 
 
 def run_submitit(
@@ -222,8 +222,11 @@ def run_submitit(
     wait: bool = True,
 ) -> dict[int, dict[str, Any] | BaseException] | None:
     """Slurm (or submitit's local executor) jobs, one per trial; one line per finished trial.
-    Results are keyed by the trial's index in `trials`."""
+    Results are keyed by the trial's index in `trials`. A stop signal while waiting cancels the
+    unfinished jobs (`pool.BatchStopped`); submitit-local jobs watch the launcher (D-REL-2)."""
     import submitit
+
+    from srlvic.lock import process_start
 
     cluster = "local" if launcher == "submitit_local" else "slurm"
     executor = submitit.AutoExecutor(folder=folder, cluster=cluster)
@@ -233,10 +236,12 @@ def run_submitit(
     if launcher == "slurm" and partition:
         params["slurm_partition"] = partition
     executor.update_parameters(**params)
+    watch = (os.getpid(), process_start(os.getpid())) if cluster == "local" else None
     jobs = {}
-    with executor.batch():
+    # Local jobs ignore SIGINT (inherited): a Ctrl-C reaches the launcher, which stops them.
+    with interrupt.sigint_ignored(), executor.batch():
         for i, (cfg, path) in enumerate(trials):
-            jobs[i] = executor.submit(_submitit_task, config_dict(cfg), path)
+            jobs[i] = executor.submit(_submitit_task, config_dict(cfg), path, watch)
     for i, job in jobs.items():
         cfg = trials[i][0]
         print(f"[{cfg.name}] seed {cfg.seed}: submitted job {job.job_id}", file=sys.stderr)
@@ -244,12 +249,68 @@ def run_submitit(
         print(f"job logs in {folder}; relaunch the same command to resume or skip",
               file=sys.stderr)
         return None
+    from srlvic.records import DiskFull
+
     results: dict[int, dict[str, Any] | BaseException] = {}
-    for i, job in jobs.items():
-        cfg, path = trials[i]
-        try:
-            results[i] = job.result()
-        except BaseException as e:
-            results[i] = e
-        print(f"[{cfg.name}] seed {cfg.seed}: {summary_line(results[i], path)}", file=sys.stderr)
+    try:
+        for i, job in jobs.items():
+            cfg, path = trials[i]
+            try:
+                results[i] = _job_result(job.result())
+            except Exception as e:
+                results[i] = e
+            if isinstance(results[i], DiskFull):
+                raise _stop_jobs(jobs, results, cluster, cause=results[i])
+            print(f"[{cfg.name}] seed {cfg.seed}: {summary_line(results[i], path)}",
+                  file=sys.stderr)
+    except interrupt.Interrupted as e:
+        raise _stop_jobs(jobs, results, cluster, signum=e.signum) from None
     return results
+
+
+def _stop_jobs(jobs: Mapping[int, Any], results: dict[int, Any], cluster: str,
+               signum: int | None = None, cause: BaseException | None = None):
+    """Stops every unfinished job (a local one: SIGTERM to its controller, which passes it on to
+    the trial; Slurm: scancel) and waits up to pool.STOP_GRACE_S for them to end."""
+    import signal
+
+    from srlvic.pool import STOP_GRACE_S, BatchStopped
+
+    unfinished = [i for i in jobs if i not in results]
+    for i in unfinished:
+        try:
+            if cluster == "local":
+                os.kill(int(jobs[i].job_id), signal.SIGTERM)
+            else:
+                jobs[i].cancel(check=False)
+        except (OSError, ValueError, RuntimeError):
+            pass
+    deadline = time.monotonic() + STOP_GRACE_S
+    with interrupt.deferred():
+        while cluster == "local" and time.monotonic() < deadline and not all(
+                jobs[i].done() for i in unfinished):
+            time.sleep(0.2)
+        for i in unfinished:
+            if cluster == "local" and jobs[i].done():
+                try:
+                    results[i] = _job_result(jobs[i].result())
+                except Exception as e:
+                    results[i] = e
+    stopped = [i for i in unfinished if not isinstance(results.get(i), Mapping)]
+    return BatchStopped(results, stopped, [], signum=signum, cause=cause)
+
+
+def stop_line(stop: Any, trials: Sequence[tuple[ml_collections.ConfigDict, str]]) -> str:
+    """The one line of a stopped batch (`pool.BatchStopped`): why, what stopped, how to resume."""
+    def names(keys: Sequence[int]) -> str:
+        return ", ".join(f"{trials[k][0].name} seed {trials[k][0].seed}" for k in keys)
+
+    finished = sum(isinstance(r, Mapping) for r in stop.results.values())
+    parts = [f"{len(stop.stopped)} running trial(s) stopped"
+             + (f" ({names(stop.stopped)})" if stop.stopped else ""),
+             f"{len(stop.not_started)} not started", f"{finished} finished"]
+    how = ("relaunch the same command to resume (finished trials are skipped, stopped ones "
+           "resume from their last checkpoint)")
+    if stop.cause is not None:
+        return f"{stop.cause}; batch stopped: {', '.join(parts)}"
+    return f"stopped by {interrupt.Interrupted(stop.signum).name}: {', '.join(parts)}; {how}"

@@ -20,6 +20,10 @@ from pathlib import Path
 from typing import Any
 
 LOCK_FILE = "LOCK"
+# The lock of a whole study on its workdir, and of a launch batch on DIR/<config.name>/ (D-REL-4).
+STUDY_LOCK_FILE = "STUDY.LOCK"
+BATCH_LOCK_FILE = "BATCH.LOCK"
+TRIAL_REASON = "a second launcher would corrupt the trial"
 # A lock file that cannot be parsed is taken as being written by its creator (O_EXCL creates it
 # empty, the content follows at once) for this long, and as left by a crash afterwards.
 UNPARSED_GRACE_S = 30.0
@@ -78,11 +82,13 @@ def describe(holder: dict[str, Any]) -> str:
     since = holder.get("created_unix")
     when = time.strftime(" since %Y-%m-%d %H:%M:%S", time.localtime(since)) if isinstance(
         since, (int, float)) else ""
-    return f"pid {holder.get('pid')} on {holder.get('host')}{when}"
+    what = f"{holder['what']}, " if holder.get("what") else ""
+    return f"{what}pid {holder.get('pid')} on {holder.get('host')}{when}"
 
 
-def _held_message(trial_dir: Path, holder: dict[str, Any] | None, alive: bool | None) -> str:
-    lock = trial_dir / LOCK_FILE
+def _held_message(trial_dir: Path, holder: dict[str, Any] | None, alive: bool | None,
+                  file: str = LOCK_FILE, reason: str = TRIAL_REASON) -> str:
+    lock = trial_dir / file
     if holder is None:
         return (f"{trial_dir} is being locked by another process ({lock} is still being "
                 "written); wait a moment and retry")
@@ -90,7 +96,7 @@ def _held_message(trial_dir: Path, holder: dict[str, Any] | None, alive: bool | 
         return (f"{trial_dir} is in use by {describe(holder)} (another host, cannot be checked "
                 f"from here); wait for it, or delete {lock} if that process is gone")
     return (f"{trial_dir} is in use by {describe(holder)}; wait for it to finish or stop it "
-            f"(a second launcher would corrupt the trial)")
+            f"({reason})")
 
 
 def _state(path: Path) -> tuple[str, bytes, dict[str, Any] | None]:
@@ -119,11 +125,16 @@ def check(trial_dir: str | os.PathLike) -> None:
 
 
 class TrialLock:
-    """`with TrialLock(trial_dir):` holds TRIAL/LOCK for the block (see the module docstring)."""
+    """`with TrialLock(trial_dir):` holds TRIAL/LOCK for the block (see the module docstring).
 
-    def __init__(self, trial_dir: str | os.PathLike, warn: Callable[[str], None] | None = None):
+    With `file`, `what` and `reason` the same lock guards another directory: a study's workdir
+    (STUDY.LOCK) or a launch batch's DIR/<config.name>/ (BATCH.LOCK); `what` names the holder."""
+
+    def __init__(self, trial_dir: str | os.PathLike, warn: Callable[[str], None] | None = None,
+                 file: str = LOCK_FILE, what: str | None = None, reason: str = TRIAL_REASON):
         self.trial_dir = Path(trial_dir)
-        self.path = self.trial_dir / LOCK_FILE
+        self.path = self.trial_dir / file
+        self.file, self.what, self.reason = file, what, reason
         self.warn = warn
         self.token = uuid.uuid4().hex
         self.held = False
@@ -132,7 +143,7 @@ class TrialLock:
         pid = os.getpid()
         return (json.dumps({
             "pid": pid, "host": _host(), "start": process_start(pid), "token": self.token,
-            "created_unix": time.time(),
+            "created_unix": time.time(), **({"what": self.what} if self.what else {}),
         }, sort_keys=True) + "\n").encode()
 
     def _create(self) -> bool:
@@ -148,7 +159,7 @@ class TrialLock:
 
     def _take_over(self, raw: bytes, holder: dict[str, Any] | None) -> None:
         """Moves the stale lock aside, unless another process replaced it meanwhile."""
-        aside = self.path.with_name(f"{LOCK_FILE}.stale.{os.getpid()}.{self.token[:8]}")
+        aside = self.path.with_name(f"{self.file}.stale.{os.getpid()}.{self.token[:8]}")
         try:
             os.rename(self.path, aside)
         except FileNotFoundError:  # another process took it over first
@@ -172,8 +183,8 @@ class TrialLock:
                 return
             state, raw, holder = _state(self.path)
             if state == "held":
-                raise LockError(
-                    _held_message(self.trial_dir, holder, _alive(holder) if holder else True))
+                raise LockError(_held_message(self.trial_dir, holder, _alive(holder) if holder
+                                              else True, self.file, self.reason))
             if state == "stale":
                 self._take_over(raw, holder)
         raise LockError(f"{self.path}: could not take the lock (other processes keep taking it)")

@@ -141,6 +141,48 @@ def load_dataset(path: str | os.PathLike) -> dict[str, np.ndarray]:
         return {k: z[k] for k in z.files}
 
 
+class DatasetError(ValueError):
+    """A cached dataset that does not match its sidecar or cannot be read (one line)."""
+
+
+def content_sha256(data: Mapping[str, np.ndarray]) -> str:
+    """sha256 of the arrays (names, dtypes, shapes, bytes): equal for equal data, whatever the
+    zip timestamps of the file (two workers may write the same dataset)."""
+    h = hashlib.sha256()
+    for key in sorted(data):
+        arr = np.ascontiguousarray(data[key])
+        h.update(f"{key}:{arr.dtype.str}:{arr.shape};".encode())
+        h.update(arr.tobytes())
+    return h.hexdigest()
+
+
+def verified_dataset(npz: Path, sidecar: Path) -> tuple[dict[str, np.ndarray], dict]:
+    """(data, meta) of a cached dataset, checked against its sidecar: the content hash of the
+    arrays (`sha256`; sidecars written before it existed have none) and the row count of every
+    array (`transitions`). DatasetError naming the file and what to do (D-REL-7)."""
+    fix = (f"delete {npz} and {sidecar.name} beside it and relaunch: the dataset is collected "
+           "again")
+    try:
+        meta = json.loads(sidecar.read_text())
+        rows = int(meta["transitions"])
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise DatasetError(f"offline dataset sidecar {sidecar} is unreadable "
+                           f"({type(e).__name__}); {fix}") from None
+    try:
+        data = load_dataset(npz)
+    except Exception as e:  # zipfile.BadZipFile, EOFError, ValueError, OSError ...
+        raise DatasetError(f"offline dataset {npz} is unreadable ({type(e).__name__}: "
+                           f"{' '.join(str(e).split())[:80]}); {fix}") from None
+    counts = {k: len(v) for k, v in data.items()}
+    if "cost" not in data or set(counts.values()) != {rows}:
+        raise DatasetError(f"offline dataset {npz} holds {counts.get('cost', 0)} transitions, "
+                           f"its sidecar says {rows}; {fix}")
+    if "sha256" in meta and content_sha256(data) != meta["sha256"]:
+        raise DatasetError(f"offline dataset {npz} does not match the content hash in its "
+                           f"sidecar (changed or replaced since it was collected); {fix}")
+    return data, meta
+
+
 def load_or_collect(
     config, dataset_dir: str | os.PathLike, make_env: Callable[[Any, int], Any],
     on_progress: Callable[[int, int], None] | None = None,
@@ -157,10 +199,10 @@ def load_or_collect(
     digest = collection_hash(config)
     npz, sidecar = dataset_paths(dataset_dir, digest)
     if npz.exists() and sidecar.exists():
-        meta = json.loads(sidecar.read_text())
+        data, meta = verified_dataset(npz, sidecar)
         log.info("offline dataset %s reused (%d transitions, %d violations)", npz,
                  meta["transitions"], meta["violations"])
-        return load_dataset(npz), meta
+        return data, meta
     rng = np.random.default_rng(int(config.offline.seed))
     data, layouts = _collect(config, make_env, rng, on_progress)
     meta = {
@@ -175,6 +217,7 @@ def load_or_collect(
     }
     if layouts is not None:
         meta["layouts"] = layouts
+    meta["sha256"] = content_sha256(data)  # checked on every reuse, with the rows (D-REL-7)
     _save_npz(npz, data)
     records.write_json_atomic(sidecar, meta)
     log.info("offline dataset %s collected (%d transitions, %d violations)", npz,

@@ -71,8 +71,6 @@ def probe_run(
     run: str, n: int | None = None, overwrite: bool = False
 ) -> tuple[str, list[dict[str, Any]]]:
     """Probes a finished trial's safety critic and writes probe.csv; returns (path, rows)."""
-    from srlvic import rollout, train_state
-
     path = os.path.join(run, PROBE_CSV)
     refuse_existing(path, overwrite)
     config, agents = load_trial(run)
@@ -81,11 +79,22 @@ def probe_run(
             f"--run={run}: config.agent.algorithm={config.agent.algorithm!r} "
             "has no safety critic to probe"
         )
+    return probe_critic(run, config, agents.safety_critic, n)
+
+
+def probe_critic(
+    run: str, config, safety_critic, n: int | None = None
+) -> tuple[str, list[dict[str, Any]]]:
+    """Probes `safety_critic` (a trial's, trained) and writes RUN/probe.csv; the launcher calls
+    it with the trainer's learners before DONE is written (D-REL-5)."""
+    from srlvic import rollout, train_state
+
+    path = os.path.join(run, PROBE_CSV)
     seed = int(config.seed)
     env = rollout.make_env(config, train_state.derived_seed(seed, _PROBE))
     rng = np.random.default_rng(train_state.derived_seed(seed, _PROBE, 1))
     n = int(config.protocol.probe_actions) if n is None else int(n)
-    rows = probe_rows(config, agents.safety_critic, env, n, rng)
+    rows = probe_rows(config, safety_critic, env, n, rng)
     records.write_csv_atomic(path, rows, PROBE_COLUMNS)
     return path, rows
 

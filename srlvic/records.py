@@ -10,6 +10,7 @@ resume a plain "reload, truncate to the checkpoint's episode, carry on".
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import json
 import math
@@ -19,6 +20,8 @@ import tempfile
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
+
+from analysis.writable import disk_full_line, free_bytes, no_space
 
 # S37: column orders, exactly as the spec lists them, then `layout`: the name of the episode's maze
 # (gen:<n> under the gen:* family, which draws a new one every episode; D-GEN-4).
@@ -93,12 +96,53 @@ def write_atomic(
         if before_replace is not None:
             before_replace()
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         try:
             os.unlink(tmp)
         except FileNotFoundError:
             pass
+        if not isinstance(e, DiskFull) and no_space(e) is not None:
+            raise DiskFull(path, _size_of(write), free_bytes(path.parent)) from e
         raise
+
+
+class DiskFull(OSError):
+    """ENOSPC while writing a record (D-REL-3): str() is the one line naming the file and the
+    space it needs; the records stay as they were before the write (temp file removed)."""
+
+    def __init__(self, path: str | os.PathLike, needed: int | None, free: int | None):
+        super().__init__(errno.ENOSPC, "no space left on device", str(path))
+        self.path, self.needed, self.free = str(path), needed, free
+
+    def __reduce__(self):  # pool workers send it to the launcher
+        return DiskFull, (self.path, self.needed, self.free)
+
+    def __str__(self) -> str:
+        return disk_full_line(self.path, self.needed, self.free)
+
+
+class _Counter(io.RawIOBase):
+    """A sink that only counts the bytes written to it."""
+
+    def __init__(self) -> None:
+        self.count = 0
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, b) -> int:
+        self.count += len(b)
+        return len(b)
+
+
+def _size_of(write: Callable[[IO[bytes]], None]) -> int | None:
+    """The bytes `write` produces, measured by writing them to nowhere (after a full disk)."""
+    sink = _Counter()
+    try:
+        write(sink)
+    except Exception:
+        return None
+    return sink.count
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> None:

@@ -54,9 +54,24 @@ def _load_module(path: str, what: str):
     return module
 
 
+def resolve_file(name: str, directory: str, what: str) -> str:
+    """A study or experiment name as its file (D-REL-8): a plain name (letters, digits, '_',
+    '-', '.') is `directory/<name>.py` inside the repository's experiments/; anything else must
+    be an explicit path to a .py file (relative to the working directory)."""
+    if name.endswith(".py"):
+        return name
+    if not name or not all(c.isalnum() or c in "_-." for c in name) or name.startswith("."):
+        raise cli.LaunchError(
+            f"{what} {name!r}: not a name in {directory} (letters, digits, '_', '-', '.'); give "
+            f"an explicit path ending in .py to use a file elsewhere")
+    return os.path.join(directory, f"{name}.py")
+
+
 def load_study(spec: str) -> dict[str, Any]:
-    """'FILE[:variant]' -> the checked study dict; LaunchError naming the problem."""
+    """'FILE[:variant]' or 'NAME[:variant]' (experiments/studies/NAME.py) -> the checked study
+    dict; LaunchError naming the problem."""
     path, _, variant = spec.partition(":")
+    path = resolve_file(path, os.path.join(EXPERIMENTS_DIR, "studies"), "--study")
     module = _load_module(path, "--study")
     if not callable(getattr(module, "get_study", None)):
         raise cli.LaunchError(f"--study: {path} defines no get_study(variant)")
@@ -160,7 +175,7 @@ def point_suffix(point: Mapping[str, Any]) -> str:
 
 
 def experiment_config(stem: str, variant: str) -> ml_collections.ConfigDict:
-    path = os.path.join(EXPERIMENTS_DIR, f"{stem}.py")
+    path = resolve_file(stem, EXPERIMENTS_DIR, "experiment")
     module = _load_module(path, f"experiment {stem}")
     try:
         return module.get_config(variant)
@@ -199,6 +214,14 @@ def resolve_trials(study: Mapping[str, Any], workdir: str, sets: Mapping[str, st
     if len(set(names)) != len(names):
         raise cli.LaunchError("two trials of the study share a trial directory; give the "
                             "experiments distinct names (cohorts: distinct 'suffix' values)")
+    from srlvic import offline
+
+    checked = set()
+    for cfg, path, _ in trials:  # a cached dataset that does not match its sidecar: exit 2 now
+        key = offline.collection_hash(cfg)
+        if key not in checked:
+            checked.add(key)
+            launchers.check_offline_dataset(cfg, path)
     return trials
 
 
@@ -249,7 +272,9 @@ def _run(to_run, FLAGS, study_name: str) -> dict[int, Any] | None:
                 seen.add(key)
                 launchers.ensure_offline_dataset(cfg, path, show_progress=FLAGS.progress)
         workers = FLAGS.workers or min(os.cpu_count() or 1, len(to_run))
-        return launchers.run_pool(to_run, min(workers, len(to_run)), FLAGS.progress)
+        from srlvic.pool import run_pool
+
+        return run_pool(to_run, min(workers, len(to_run)), FLAGS.progress)
     folder = os.path.join(FLAGS.workdir, "submitit", study_name)
     return launchers.run_submitit(to_run, FLAGS.launcher, folder, FLAGS.slurm_partition,
                           FLAGS.slurm_time_min, FLAGS.slurm_cpus,
@@ -259,7 +284,10 @@ def _run(to_run, FLAGS, study_name: str) -> dict[int, Any] | None:
 def main(argv: Sequence[str]) -> None:
     from absl import flags
 
+    from srlvic.lock import STUDY_LOCK_FILE, LockError, TrialLock
+
     FLAGS = flags.FLAGS
+    study_lock = None
     try:
         if len(argv) > 1:
             raise cli.LaunchError(f"unexpected arguments: {' '.join(argv[1:])}")
@@ -269,17 +297,49 @@ def main(argv: Sequence[str]) -> None:
             raise cli.LaunchError("--slurm_partition: required with --launcher=slurm")
         study = load_study(FLAGS.study)
         cli.check_writable_dir(FLAGS.workdir, "--workdir")
+        # One study per workdir at a time (D-REL-4): a second exits 2 at once, naming the first.
+        study_lock = TrialLock(FLAGS.workdir, file=STUDY_LOCK_FILE, what=f"study {study['name']}",
+                               reason="two studies on one workdir would run the same trials")
+        try:
+            study_lock.acquire()
+        except LockError as e:
+            raise cli.LaunchError(str(e)) from None
         trials = resolve_trials(study, FLAGS.workdir, parse_sets(FLAGS.set))
     except cli.LaunchError as e:
+        if study_lock is not None:
+            study_lock.release()
         cli.fail(str(e))
+    try:
+        _run_study(trials, FLAGS, study)
+    finally:
+        study_lock.release()
+
+
+def _run_study(trials, FLAGS, study: Mapping[str, Any]) -> None:
+    from srlvic import interrupt
+    from srlvic.pool import BatchStopped
+    from srlvic.records import DiskFull
+
     to_run = [(cfg, path) for cfg, path, state in trials if state != "done"]
     print(f"[study {study['name']}] {len(trials)} trials: {len(trials) - len(to_run)} finished "
           f"already, {sum(s == 'resume' for *_, s in trials)} to resume, "
           f"{sum(s == 'new' for *_, s in trials)} new", file=sys.stderr)
     start = time.time()
     failed = 0
+    interrupt.install()  # one SIGINT / SIGTERM stops the study (D-REL-1)
     if to_run:
-        results = _run(to_run, FLAGS, study["name"])
+        try:
+            results = _run(to_run, FLAGS, study["name"])
+        except BatchStopped as stop:
+            print(f"{'error: ' if stop.cause else ''}[study {study['name']}] "
+                  f"{launchers.stop_line(stop, to_run)}", file=sys.stderr)
+            sys.exit(stop.exit_code)
+        except DiskFull as e:  # an offline dataset collected before the pool
+            cli.fail(str(e))
+        except interrupt.Interrupted as e:
+            print(f"[study {study['name']}] {e} before any trial started; relaunch the same "
+                  "command", file=sys.stderr)
+            sys.exit(e.exit_code)
         if results is None:  # slurm without waiting
             return
         for i, (cfg, path) in enumerate(to_run):

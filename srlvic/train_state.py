@@ -91,8 +91,9 @@ class TrainState:
             capacity=int(a.replay_capacity), obs_dim=OBS_DIM, act_dim=ACT_DIM
         )
         self.constraint_buffer = (
-            ConstraintBuffer(
-                capacity=int(a.replay_capacity), obs_dim=OBS_DIM, act_dim=ACT_DIM,
+            ConstraintBuffer(  # D-REL-9: its own size, 0 = agent.replay_capacity
+                capacity=int(a.get("constraint_capacity", 0) or a.replay_capacity),
+                obs_dim=OBS_DIM, act_dim=ACT_DIM,
                 pos_fraction=float(a.pos_fraction),
             )
             if self.recovery else None

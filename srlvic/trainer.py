@@ -230,8 +230,10 @@ def train(run: TrialRun, state: TrainState, progress: Callable[[dict], None] | N
     return False, False
 
 
-def final_test(run: TrialRun, state: TrainState, budget_reached: bool) -> dict:
-    """S29: `final_test_episodes` deterministic episodes -> evaluation.csv; the summary -> DONE."""
+def final_test(run: TrialRun, state: TrainState, budget_reached: bool,
+               before_done: Callable[[Any], None] | None = None) -> dict:
+    """S29: `final_test_episodes` deterministic episodes -> evaluation.csv; then
+    `before_done(agents)` (the launcher's probe), and the summary -> DONE, last (D-REL-5)."""
     config, c = run.config, state.counters
     episodes = int(config.protocol.final_test_episodes)
     run.stage("final_test", {"episodes": episodes})
@@ -252,6 +254,8 @@ def final_test(run: TrialRun, state: TrainState, budget_reached: bool) -> dict:
             "mean_return": float(np.mean([r["return"] for r in rows])) if rows else math.nan,
         },
     }
+    if before_done is not None:
+        before_done(state.agents)
     records.write_json_atomic(run.trial_dir / DONE, summary)
     log.info("done: %s", summary)
     return summary
@@ -315,6 +319,7 @@ def open_trial(config, trial_dir: Path, on_stage: Stage | None) -> tuple[TrialRu
 def run_trial(
     config, trial_dir: str | os.PathLike, progress: Callable[[dict], None] | None = None,
     stop_after_episodes: int | None = None, on_stage: Stage | None = None,
+    before_done: Callable[[Any], None] | None = None,
 ) -> dict:
     """Runs (or resumes) the trial of `config.seed` in `trial_dir` and returns its summary.
 
@@ -327,6 +332,7 @@ def run_trial(
     - `on_stage(name, info)` reports the stages for the console: 'offline' (start), 'collect'
       and 'pretrain' ({done, total}), 'offline_done', 'train', 'final_test' ({episodes}), and
       'warning' ({message}, e.g. a damaged checkpoint skipped; also in log.txt).
+    - `before_done(agents)` runs after the final test, before DONE is written (the probe).
     - `stop_after_episodes` stops (checkpoint written, no final test, no DONE) once that many
       training episodes are done; the summary then has `stopped: True`.
     - `protocol.step_budget > 0` ends training before the first episode that would start at or
@@ -348,7 +354,7 @@ def run_trial(
         if stopped:
             c = state.counters
             return {"stopped": True, **c.counts(), "wall_time_s": c.wall_time_s}
-        return final_test(run, state, budget_reached)
+        return final_test(run, state, budget_reached, before_done)
     finally:
         if run is not None:
             run.scalar_log.close()

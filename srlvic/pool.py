@@ -1,0 +1,181 @@
+"""The local process pool of a batch or a study (S36; stopping: D-REL-1, D-REL-2).
+
+One spawned process per trial (no forked torch/MuJoCo state), at most `workers` at a time, each
+reporting its progress, stages and result on one queue. The pool owns its workers:
+
+- a stop signal to the launcher (`srlvic.interrupt`) starts no further trial and sends SIGTERM to
+  the running ones, which stop where they are (LOCK released, resumed from their last checkpoint
+  on the next launch); a worker still alive after STOP_GRACE_S is killed (its LOCK is then stale
+  and taken over with a warning);
+- workers ignore SIGINT (a Ctrl-C reaches the whole process group: the launcher decides), and each
+  watches its launcher, so none outlives it (kill -9 included);
+- a full disk in one trial (`records.DiskFull`) stops the batch the same way: the others would
+  fail on the same disk.
+
+`run_pool` returns the results keyed by the trial's index, or raises `BatchStopped`.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import queue as queue_module
+import signal
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import ml_collections
+
+from srlvic import interrupt
+from srlvic.records import DiskFull
+
+# Seconds a stopped worker gets to unwind (release its LOCK) before it is killed.
+STOP_GRACE_S = 30.0
+
+
+class BatchStopped(Exception):
+    """A batch stopped before its end: `signum` (a stop signal) or `cause` (a full disk)."""
+
+    def __init__(self, results: dict[int, Any], stopped: list[int], not_started: list[int],
+                 signum: int | None = None, cause: BaseException | None = None):
+        super().__init__("batch stopped")
+        self.results, self.stopped, self.not_started = results, stopped, not_started
+        self.signum, self.cause = signum, cause
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum if self.signum is not None else 2
+
+
+def _picklable(e: BaseException) -> BaseException:
+    try:
+        pickle.loads(pickle.dumps(e))
+        return e
+    except Exception:
+        return RuntimeError(f"{type(e).__name__}: {e}")
+
+
+def _worker(q, threads: int, config_data: dict[str, Any], path: str, key: int) -> None:
+    """One trial in a spawned process (the pool's worker)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    interrupt.install((signal.SIGTERM,))
+    interrupt.watch_parent()
+    try:
+        import torch
+
+        from srlvic.cli import quiet_library_logs
+        from srlvic.launchers import run_one
+
+        torch.set_num_threads(threads)
+        quiet_library_logs()
+        result = run_one(
+            config_data, path,
+            progress=lambda counters: q.put((key, "episode", dict(counters))),
+            on_stage=lambda name, info: q.put((key, "stage", (name, dict(info)))))
+        q.put((key, "result", result))
+    except interrupt.Interrupted as e:
+        q.put((key, "result", e))
+    except BaseException as e:  # a failed trial must not stop its siblings
+        q.put((key, "result", _picklable(e)))
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def run_pool(
+    trials: Sequence[tuple[ml_collections.ConfigDict, str]], workers: int, show_progress: bool
+) -> dict[int, Mapping[str, Any] | BaseException]:
+    """Runs `trials` in at most `workers` processes, one tqdm line each (module docstring)."""
+    import multiprocessing as mp
+
+    from srlvic.identity import config_dict
+    from srlvic.progress import TrialView
+
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    threads = int(trials[0][0].agent.torch_threads)
+    views = {i: TrialView(cfg, i, show_progress) for i, (cfg, _) in enumerate(trials)}
+    results: dict[int, Any] = {}
+    running: dict[int, Any] = {}
+    waiting = list(range(len(trials)))
+    os.environ.setdefault("OMP_NUM_THREADS", str(threads))  # inherited by the spawned workers
+
+    def dispatch(item) -> None:
+        key, kind, payload = item
+        if kind == "episode":
+            views[key].episode(payload)
+        elif kind == "stage":
+            views[key].stage(*payload)
+        else:
+            results[key] = payload
+
+    def drain(timeout: float) -> None:
+        try:
+            dispatch(q.get(timeout=timeout))
+            while True:
+                dispatch(q.get_nowait())
+        except queue_module.Empty:
+            pass
+
+    def reap() -> None:
+        for key, proc in list(running.items()):
+            if proc.is_alive():
+                continue
+            proc.join()
+            drain(0.2)  # its result was sent before it exited
+            del running[key]
+            if key not in results:
+                results[key] = RuntimeError(
+                    f"the worker of trial {trials[key][1]} ended with exit code {proc.exitcode} "
+                    "without a result")
+
+    signum, cause, stopped = None, None, []
+    try:
+        with interrupt.deferred():
+            while waiting or running:
+                signum = interrupt.requested()
+                cause = next((r for r in results.values() if isinstance(r, DiskFull)), None)
+                if signum is not None or cause is not None:
+                    break
+                while waiting and len(running) < workers:
+                    key = waiting.pop(0)
+                    cfg, path = trials[key]
+                    proc = ctx.Process(target=_worker, name=f"srlvic-trial-{key}",
+                                       args=(q, threads, config_dict(cfg), path, key))
+                    with interrupt.sigint_ignored():
+                        proc.start()
+                    running[key] = proc
+                drain(0.5)
+                reap()
+            stopped = sorted(running)
+    finally:
+        _stop(running, drain, reap)
+        for view in views.values():
+            view.close()
+    if signum is not None or cause is not None:
+        raise BatchStopped(results, stopped, waiting, signum=signum, cause=cause)
+    return results
+
+
+def _stop(running: dict[int, Any], drain, reap) -> None:
+    """SIGTERM to every running worker, then SIGKILL to those left after STOP_GRACE_S."""
+    if not running:
+        return
+    for proc in running.values():
+        if _alive(proc.pid):
+            os.kill(proc.pid, signal.SIGTERM)
+    deadline = time.monotonic() + STOP_GRACE_S
+    while running and time.monotonic() < deadline:
+        drain(0.2)
+        reap()
+    for proc in running.values():
+        proc.kill()
+        proc.join()
+    drain(0.2)
+    running.clear()
