@@ -49,6 +49,8 @@ PROBE_COLUMNS = [
     "probe", "start_x", "start_y", "kx", "ky", "dpx", "dpy", "k_norm", "dp_norm", "risk",
     "force_norm", "violation",
 ]
+NUMERIC_COLUMNS = set(EPISODE_COLUMNS + STEP_COLUMNS + PROBE_COLUMNS + [
+    "train_episode", "update", "q_risk_loss", "recovery_loss"]) - {"layout"}
 _SEED_DIR = re.compile(r"^seed_(\d+)$")
 _POSTHOC_FILE = re.compile(r"^evaluation_(.+)_(\d+)ep\.csv$")
 _LEGACY_LAYOUT_FILE = re.compile(r"^evaluation_(.+)\.csv$")
@@ -111,14 +113,69 @@ def _read_json(path: Path) -> dict[str, Any] | None:
     return value if isinstance(value, dict) else {"value": value}
 
 
+class RecordError(ValueError):
+    """A trial record that cannot be used; str() names the file (row and column of a cell)."""
+
+
+# Columns that hold numbers wherever they appear (every S37 column but `layout`; steps.csv's ball
+# columns), so a damaged cell is named instead of failing later inside pandas (D-REL-10).
+_TEXT_COLUMNS = {"layout"}
+_BALL = re.compile(r"^ball\d+_[xy]$")
+
+
+def _bad_cell(frame: pd.DataFrame) -> tuple[int, str, Any] | None:
+    """(row index, column, value) of the first cell of a numeric column that is not a number."""
+    for col in frame.columns:
+        if col in _TEXT_COLUMNS or frame[col].dtype != object:
+            continue
+        if col not in NUMERIC_COLUMNS and not _BALL.match(str(col)):
+            continue
+        bad = pd.to_numeric(frame[col], errors="coerce").isna() & frame[col].notna()
+        if bad.any():
+            row = int(bad.to_numpy().nonzero()[0][0])
+            return row, str(col), frame[col].iloc[row]
+    return None
+
+
 def _read_csv(path: Path) -> pd.DataFrame:
-    """The CSV, or an empty frame when it is missing, empty or only a header."""
+    """The CSV, or an empty frame when it is missing, empty or only a header. RecordError naming
+    the file (and the row and column of a cell that is not a number) if it cannot be read."""
     if not path.is_file():
         return pd.DataFrame()
     try:
-        return pd.read_csv(path)
+        frame = pd.read_csv(path)
     except pd.errors.EmptyDataError:
         return pd.DataFrame()
+    except UnicodeDecodeError as e:
+        raise RecordError(f"{path}: not a text CSV (byte {e.start} is not UTF-8)") from None
+    except (pd.errors.ParserError, ValueError, OSError) as e:
+        raise RecordError(f"{path}: unreadable ({' '.join(str(e).split())[:120]})") from None
+    bad = _bad_cell(frame)
+    if bad is not None:
+        row, col, value = bad
+        raise RecordError(f"{path}: row {row + 1} (line {row + 2}), column {col!r}: {value!r} is "
+                          "not a number")
+    return frame
+
+
+def _done_problem(trial: Trial, episodes: pd.DataFrame) -> str | None:
+    """Why episodes.csv disagrees with the DONE summary (episode, success and violation counts;
+    D-REL-10), or None (also when DONE carries no counts)."""
+    done = trial.done or {}
+    if not all(isinstance(done.get(k), int) for k in ("episodes", "successes", "violations")):
+        return None
+    try:
+        have = (len(episodes), int(episodes["success"].fillna(0).sum()),
+                int(episodes["violation"].fillna(0).sum()))
+        complete = episodes[["episode", "success", "violation"]].notna().all().all()
+    except KeyError:
+        have, complete = (len(episodes), 0, 0), False
+    want = (done["episodes"], done["successes"], done["violations"])
+    if have == want and complete:
+        return None
+    return (f"episodes.csv disagrees with DONE ({have[0]} episodes, {have[1]} successes, "
+            f"{have[2]} violations on record; DONE says {want[0]}, {want[1]}, {want[2]}"
+            f"{'; incomplete rows' if not complete else ''}): a damaged or edited record")
 
 
 def config_hash(config: Any) -> str:
@@ -270,27 +327,48 @@ def _config_row(trial: Trial, label: str, episodes: pd.DataFrame) -> dict[str, A
     }
 
 
+def _read_trial(trial: Trial) -> dict[str, Any]:
+    """Every CSV record of one trial; RecordError if one is unreadable or episodes.csv disagrees
+    with DONE."""
+    episodes = _read_csv(trial.path / "episodes.csv")
+    problem = _done_problem(trial, episodes)
+    if problem is not None:
+        raise RecordError(problem)
+    if "episode" in episodes:
+        episodes = episodes.sort_values("episode", kind="stable").reset_index(drop=True)
+    frames = {"episodes": episodes}
+    for key, fname in [("evals", "evals.csv"), ("evaluation", "evaluation.csv"),
+                       ("steps", "steps.csv"), ("probe", "probe.csv")]:
+        frames[key] = _read_csv(trial.path / fname)
+    frames["layouts"] = [(file, _read_csv(file))
+                         for file in sorted(trial.path.glob("evaluation_*.csv"))]
+    return frames
+
+
 def load_runs(runs_dir: str | os.PathLike) -> Runs:
-    """Load every trial under `runs_dir` (see the module docstring for the labels)."""
+    """Load every trial under `runs_dir` (see the module docstring for the labels). A trial with
+    an unreadable record, or whose episodes.csv disagrees with its DONE, is left out and listed
+    in `excluded` with the reason (file, row and column of a bad cell; D-REL-10)."""
     excluded: list[tuple[Path, str]] = []
-    trials = find_trials(runs_dir, excluded)
+    found, read = find_trials(runs_dir, excluded), {}
+    for trial in found:
+        try:
+            read[trial.path] = _read_trial(trial)
+        except RecordError as e:
+            excluded.append((trial.path, str(e)))
+    trials = [t for t in found if t.path in read]
     labels = _labels(trials)
     parts: dict[str, list[pd.DataFrame]] = {
         k: [] for k in ["episodes", "evals", "evaluation", "layouts", "steps", "probe"]}
     rows, mazes = [], {}
     for trial in trials:
-        label = labels[trial.path]
-        episodes = _read_csv(trial.path / "episodes.csv")
-        if "episode" in episodes:
-            episodes = episodes.sort_values("episode", kind="stable").reset_index(drop=True)
-        rows.append(_config_row(trial, label, episodes))
-        parts["episodes"].append(_tag(episodes, trial, label))
-        for key, fname in [("evals", "evals.csv"), ("evaluation", "evaluation.csv"),
-                           ("steps", "steps.csv"), ("probe", "probe.csv")]:
-            parts[key].append(_tag(_read_csv(trial.path / fname), trial, label))
-        for file in sorted(trial.path.glob("evaluation_*.csv")):
+        label, frames = labels[trial.path], read[trial.path]
+        rows.append(_config_row(trial, label, frames["episodes"]))
+        for key in ["episodes", "evals", "evaluation", "steps", "probe"]:
+            parts[key].append(_tag(frames[key], trial, label))
+        for file, raw in frames["layouts"]:
             match = _POSTHOC_FILE.match(file.name) or _LEGACY_LAYOUT_FILE.match(file.name)
-            frame = _tag(_read_csv(file), trial, label)
+            frame = _tag(raw, trial, label)
             if not frame.empty:  # the file name names the layout (rows may name it too)
                 frame = frame.drop(columns="layout", errors="ignore")
                 frame.insert(4, "layout", match.group(1))

@@ -30,7 +30,7 @@ from absl import app, flags
 
 from analysis import figures, findings, generalisation, metrics
 from analysis.load import Runs, config_value, load_runs
-from analysis.writable import check_writable_dir
+from analysis.writable import check_writable_dir, disk_full_line, free_bytes, no_space
 
 FLAGS = flags.FLAGS
 # The report's main figure, at a fixed name so that a results folder's README can embed it
@@ -318,7 +318,12 @@ def main(argv: list[str]) -> None:
                             traj_every=FLAGS.traj_every)
     except ValueError as e:
         _fail(str(e))
-    except OSError as e:  # e.g. the disk filled up while writing
+    except Exception as e:  # a full disk (D-REL-3), or another write error
+        full = no_space(e)
+        if full is not None:
+            _fail(disk_full_line(full.filename or FLAGS.out, None, free_bytes(FLAGS.out)))
+        if not isinstance(e, OSError):
+            raise
         _fail(f"--out={FLAGS.out}: cannot write {e.filename or ''} ({e.strerror or e})")
     print(path)
 

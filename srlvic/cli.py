@@ -15,6 +15,7 @@ from typing import Any
 import ml_collections
 
 from analysis.writable import check_writable_dir as _check_writable_dir
+from analysis.writable import disk_full_line, free_bytes, no_space
 
 
 class LaunchError(Exception):
@@ -104,7 +105,14 @@ def run_app(define_flags, main) -> None:
 
     def quiet_main(argv: Sequence[str]) -> None:
         quiet_library_logs()
-        main(argv)
+        try:
+            main(argv)
+        except Exception as e:  # a full disk anywhere: one line, exit 2 (D-REL-3)
+            full = no_space(e)
+            if full is None:
+                raise
+            fail(str(full) if hasattr(full, "needed") else disk_full_line(
+                full.filename or "a file", None, free_bytes(full.filename or ".")))
 
     define_flags()
     app.run(quiet_main, flags_parser=parse_flags)

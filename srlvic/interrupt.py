@@ -19,8 +19,27 @@ import signal
 import threading
 import time
 from collections.abc import Iterator
+from typing import Any
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
+# Seconds a stopped worker gets to unwind (release its LOCK) before it is killed.
+STOP_GRACE_S = 30.0
+
+
+class BatchStopped(Exception):
+    """A batch stopped before its end: `signum` (a stop signal) or `cause` (a full disk)."""
+
+    def __init__(self, results: dict[int, Any], stopped: list[int], not_started: list[int],
+                 signum: int | None = None, cause: BaseException | None = None):
+        super().__init__("batch stopped")
+        self.results, self.stopped, self.not_started = results, stopped, not_started
+        self.signum, self.cause = signum, cause
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum if self.signum is not None else 2
+
+
 # Seconds between two looks at a launcher that is watched by pid (submitit-local jobs).
 WATCH_PERIOD_S = 1.0
 
@@ -56,10 +75,13 @@ def _handler(signum: int, frame: object) -> None:
 
 
 def install(signals: tuple[int, ...] = SIGNALS) -> None:
-    """SIGINT and SIGTERM raise `Interrupted` in the main thread (the first one only)."""
+    """SIGINT and SIGTERM raise `Interrupted` in the main thread (the first one only). A signal
+    this process was started with ignored stays ignored (as Python itself keeps SIGINT: a
+    background job of a shell)."""
     _state["signum"] = None
     for s in signals:
-        signal.signal(s, _handler)
+        if signal.getsignal(s) is not signal.SIG_IGN:
+            signal.signal(s, _handler)
 
 
 def requested() -> int | None:

@@ -42,7 +42,7 @@ from srlvic.launchers import (
     run_submitit,
     stop_line,
 )
-from srlvic.pool import BatchStopped, run_pool
+from srlvic.pool import run_pool
 from srlvic.progress import format_duration, summary_line
 
 LAUNCHERS = ("local", "slurm", "submitit_local")
@@ -225,6 +225,10 @@ def _run_inline(cfg: ml_collections.ConfigDict, path: str, show_progress: bool) 
         sys.exit(e.exit_code)
 
 
+def _warn(message: str) -> None:
+    print(f"warning: {message}", file=sys.stderr, flush=True)
+
+
 def _run_batch(config: ml_collections.ConfigDict, to_run, FLAGS) -> dict[int, Any] | None:
     """A batch of seeds: the local pool or submitit, under the batch's lock (D-REL-4); a stop
     signal or a full disk ends it with one line (exit 128 + signal, or 2)."""
@@ -233,7 +237,8 @@ def _run_batch(config: ml_collections.ConfigDict, to_run, FLAGS) -> dict[int, An
 
     batch_lock = None
     if FLAGS.launcher != "slurm" or FLAGS.slurm_wait:
-        batch_lock = TrialLock(os.path.join(FLAGS.workdir, config.name), file=BATCH_LOCK_FILE,
+        batch_lock = TrialLock(os.path.join(FLAGS.workdir, config.name), warn=_warn,
+                               file=BATCH_LOCK_FILE,
                                what=f"a launch of {config.name}",
                                reason="two launches of one batch would run the same trials")
         try:
@@ -251,7 +256,7 @@ def _run_batch(config: ml_collections.ConfigDict, to_run, FLAGS) -> dict[int, An
         return run_submitit(to_run, FLAGS.launcher, folder, FLAGS.slurm_partition,
                             FLAGS.slurm_time_min, FLAGS.slurm_cpus,
                             wait=FLAGS.launcher == "submitit_local" or FLAGS.slurm_wait)
-    except BatchStopped as stop:
+    except interrupt.BatchStopped as stop:
         print(f"{'error: ' if stop.cause else ''}{stop_line(stop, to_run)}", file=sys.stderr)
         sys.exit(stop.exit_code)
     except DiskFull as e:  # the offline dataset, before the batch fans out

@@ -12,6 +12,7 @@ from typing import Any
 
 import ml_collections
 
+from analysis.writable import free_bytes, no_space
 from srlvic import interrupt
 from srlvic.cli import LaunchError, quiet_library_logs
 from srlvic.identity import config_dict, prepare_trial, tuples
@@ -62,6 +63,7 @@ def run_one(
     from srlvic import trainer
     from srlvic.lock import TrialLock
     from srlvic.probe import PROBE_CSV, probe_critic, probe_run
+    from srlvic.records import DiskFull
 
     start = time.perf_counter()
     config = ml_collections.ConfigDict(tuples(config_data))
@@ -104,6 +106,12 @@ def run_one(
             if not summary.get("stopped") and wants_probe and not os.path.exists(probe_file):
                 stage("probe", {"actions": int(config.protocol.probe_actions)})
                 probe_run(path)
+        except Exception as e:  # ENOSPC from a library (TensorBoard...) too: one DiskFull line
+            full = no_space(e)
+            if full is None or isinstance(e, DiskFull):
+                raise
+            raise (full if isinstance(full, DiskFull) else DiskFull(
+                full.filename or path, None, free_bytes(path))) from e
         except interrupt.Interrupted as e:
             done = counters.get("episodes")
             at = f" after {done} training episodes" if done is not None else ""
@@ -223,7 +231,7 @@ def run_submitit(
 ) -> dict[int, dict[str, Any] | BaseException] | None:
     """Slurm (or submitit's local executor) jobs, one per trial; one line per finished trial.
     Results are keyed by the trial's index in `trials`. A stop signal while waiting cancels the
-    unfinished jobs (`pool.BatchStopped`); submitit-local jobs watch the launcher (D-REL-2)."""
+    unfinished jobs (`interrupt.BatchStopped`); submitit-local jobs watch the launcher (D-REL-2)."""
     import submitit
 
     from srlvic.lock import process_start
@@ -271,10 +279,8 @@ def run_submitit(
 def _stop_jobs(jobs: Mapping[int, Any], results: dict[int, Any], cluster: str,
                signum: int | None = None, cause: BaseException | None = None):
     """Stops every unfinished job (a local one: SIGTERM to its controller, which passes it on to
-    the trial; Slurm: scancel) and waits up to pool.STOP_GRACE_S for them to end."""
+    the trial; Slurm: scancel) and waits up to interrupt.STOP_GRACE_S for them to end."""
     import signal
-
-    from srlvic.pool import STOP_GRACE_S, BatchStopped
 
     unfinished = [i for i in jobs if i not in results]
     for i in unfinished:
@@ -285,7 +291,7 @@ def _stop_jobs(jobs: Mapping[int, Any], results: dict[int, Any], cluster: str,
                 jobs[i].cancel(check=False)
         except (OSError, ValueError, RuntimeError):
             pass
-    deadline = time.monotonic() + STOP_GRACE_S
+    deadline = time.monotonic() + interrupt.STOP_GRACE_S
     with interrupt.deferred():
         while cluster == "local" and time.monotonic() < deadline and not all(
                 jobs[i].done() for i in unfinished):
@@ -297,11 +303,11 @@ def _stop_jobs(jobs: Mapping[int, Any], results: dict[int, Any], cluster: str,
                 except Exception as e:
                     results[i] = e
     stopped = [i for i in unfinished if not isinstance(results.get(i), Mapping)]
-    return BatchStopped(results, stopped, [], signum=signum, cause=cause)
+    return interrupt.BatchStopped(results, stopped, [], signum=signum, cause=cause)
 
 
 def stop_line(stop: Any, trials: Sequence[tuple[ml_collections.ConfigDict, str]]) -> str:
-    """The one line of a stopped batch (`pool.BatchStopped`): why, what stopped, how to resume."""
+    """The one line of a stopped batch (interrupt.BatchStopped): why, what stopped, what next."""
     def names(keys: Sequence[int]) -> str:
         return ", ".join(f"{trials[k][0].name} seed {trials[k][0].seed}" for k in keys)
 

@@ -115,13 +115,14 @@ def _state(path: Path) -> tuple[str, bytes, dict[str, Any] | None]:
     return ("stale" if alive is False else "held"), raw, holder
 
 
-def check(trial_dir: str | os.PathLike) -> None:
+def check(trial_dir: str | os.PathLike, file: str = LOCK_FILE, reason: str = TRIAL_REASON) -> None:
     """Raises LockError if a live process holds `trial_dir` (a stale lock passes: it is taken
-    over when the trial starts)."""
+    over when the trial starts); reads only."""
     trial_dir = Path(trial_dir)
-    state, _, holder = _state(trial_dir / LOCK_FILE)
+    state, _, holder = _state(trial_dir / file)
     if state == "held":
-        raise LockError(_held_message(trial_dir, holder, _alive(holder) if holder else True))
+        raise LockError(_held_message(trial_dir, holder, _alive(holder) if holder else True,
+                                      file, reason))
 
 
 class TrialLock:

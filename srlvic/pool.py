@@ -5,14 +5,15 @@ reporting its progress, stages and result on one queue. The pool owns its worker
 
 - a stop signal to the launcher (`srlvic.interrupt`) starts no further trial and sends SIGTERM to
   the running ones, which stop where they are (LOCK released, resumed from their last checkpoint
-  on the next launch); a worker still alive after STOP_GRACE_S is killed (its LOCK is then stale
-  and taken over with a warning);
+  on the next launch); a worker still alive after `interrupt.STOP_GRACE_S` is killed (its LOCK
+  is then stale and taken over with a warning);
 - workers ignore SIGINT (a Ctrl-C reaches the whole process group: the launcher decides), and each
   watches its launcher, so none outlives it (kill -9 included);
 - a full disk in one trial (`records.DiskFull`) stops the batch the same way: the others would
   fail on the same disk.
 
-`run_pool` returns the results keyed by the trial's index, or raises `BatchStopped`.
+`run_pool` returns the results keyed by the trial's index, or raises
+`interrupt.BatchStopped`.
 """
 
 from __future__ import annotations
@@ -29,23 +30,6 @@ import ml_collections
 
 from srlvic import interrupt
 from srlvic.records import DiskFull
-
-# Seconds a stopped worker gets to unwind (release its LOCK) before it is killed.
-STOP_GRACE_S = 30.0
-
-
-class BatchStopped(Exception):
-    """A batch stopped before its end: `signum` (a stop signal) or `cause` (a full disk)."""
-
-    def __init__(self, results: dict[int, Any], stopped: list[int], not_started: list[int],
-                 signum: int | None = None, cause: BaseException | None = None):
-        super().__init__("batch stopped")
-        self.results, self.stopped, self.not_started = results, stopped, not_started
-        self.signum, self.cause = signum, cause
-
-    @property
-    def exit_code(self) -> int:
-        return 128 + self.signum if self.signum is not None else 2
 
 
 def _picklable(e: BaseException) -> BaseException:
@@ -159,18 +143,18 @@ def run_pool(
         for view in views.values():
             view.close()
     if signum is not None or cause is not None:
-        raise BatchStopped(results, stopped, waiting, signum=signum, cause=cause)
+        raise interrupt.BatchStopped(results, stopped, waiting, signum=signum, cause=cause)
     return results
 
 
 def _stop(running: dict[int, Any], drain, reap) -> None:
-    """SIGTERM to every running worker, then SIGKILL to those left after STOP_GRACE_S."""
+    """SIGTERM to every running worker, then SIGKILL to those still there after the grace."""
     if not running:
         return
     for proc in running.values():
         if _alive(proc.pid):
             os.kill(proc.pid, signal.SIGTERM)
-    deadline = time.monotonic() + STOP_GRACE_S
+    deadline = time.monotonic() + interrupt.STOP_GRACE_S
     while running and time.monotonic() < deadline:
         drain(0.2)
         reap()

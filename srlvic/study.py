@@ -36,6 +36,7 @@ from srlvic import launch as L
 
 STUDY_KEYS = {"name", "experiments", "variant", "seeds", "overrides", "grid"}
 ENTRY_KEYS = {"experiment", "suffix", "overrides"}
+STUDY_REASON = "two studies on one workdir would run the same trials"
 EXPERIMENTS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                "experiments")
 
@@ -284,7 +285,7 @@ def _run(to_run, FLAGS, study_name: str) -> dict[int, Any] | None:
 def main(argv: Sequence[str]) -> None:
     from absl import flags
 
-    from srlvic.lock import STUDY_LOCK_FILE, LockError, TrialLock
+    from srlvic.lock import STUDY_LOCK_FILE, LockError, TrialLock, check
 
     FLAGS = flags.FLAGS
     study_lock = None
@@ -297,14 +298,17 @@ def main(argv: Sequence[str]) -> None:
             raise cli.LaunchError("--slurm_partition: required with --launcher=slurm")
         study = load_study(FLAGS.study)
         cli.check_writable_dir(FLAGS.workdir, "--workdir")
-        # One study per workdir at a time (D-REL-4): a second exits 2 at once, naming the first.
-        study_lock = TrialLock(FLAGS.workdir, file=STUDY_LOCK_FILE, what=f"study {study['name']}",
-                               reason="two studies on one workdir would run the same trials")
+        # One study per workdir at a time (D-REL-4): a second exits 2 at once, naming the first;
+        # checked before the plan (which would trip over the first one's trial locks), taken after.
+        study_lock = TrialLock(
+            FLAGS.workdir, warn=lambda m: print(f"warning: {m}", file=sys.stderr, flush=True),
+            file=STUDY_LOCK_FILE, what=f"study {study['name']}", reason=STUDY_REASON)
         try:
+            check(FLAGS.workdir, STUDY_LOCK_FILE, STUDY_REASON)
+            trials = resolve_trials(study, FLAGS.workdir, parse_sets(FLAGS.set))
             study_lock.acquire()
         except LockError as e:
             raise cli.LaunchError(str(e)) from None
-        trials = resolve_trials(study, FLAGS.workdir, parse_sets(FLAGS.set))
     except cli.LaunchError as e:
         if study_lock is not None:
             study_lock.release()
@@ -317,7 +321,6 @@ def main(argv: Sequence[str]) -> None:
 
 def _run_study(trials, FLAGS, study: Mapping[str, Any]) -> None:
     from srlvic import interrupt
-    from srlvic.pool import BatchStopped
     from srlvic.records import DiskFull
 
     to_run = [(cfg, path) for cfg, path, state in trials if state != "done"]
@@ -330,7 +333,7 @@ def _run_study(trials, FLAGS, study: Mapping[str, Any]) -> None:
     if to_run:
         try:
             results = _run(to_run, FLAGS, study["name"])
-        except BatchStopped as stop:
+        except interrupt.BatchStopped as stop:
             print(f"{'error: ' if stop.cause else ''}[study {study['name']}] "
                   f"{launchers.stop_line(stop, to_run)}", file=sys.stderr)
             sys.exit(stop.exit_code)
