@@ -126,7 +126,7 @@ _BALL = re.compile(r"^ball\d+_[xy]$")
 def _bad_cell(frame: pd.DataFrame) -> tuple[int, str, Any] | None:
     """(row index, column, value) of the first cell of a numeric column that is not a number."""
     for col in frame.columns:
-        if col in _TEXT_COLUMNS or frame[col].dtype != object:
+        if col in _TEXT_COLUMNS or pd.api.types.is_numeric_dtype(frame[col]):
             continue
         if col not in NUMERIC_COLUMNS and not _BALL.match(str(col)):
             continue
@@ -167,7 +167,8 @@ def _done_problem(trial: Trial, episodes: pd.DataFrame) -> str | None:
     try:
         have = (len(episodes), int(episodes["success"].fillna(0).sum()),
                 int(episodes["violation"].fillna(0).sum()))
-        complete = episodes[["episode", "success", "violation"]].notna().all().all()
+        complete = episodes[[c for c in EPISODE_COLUMNS if c in episodes and c != "layout"]
+                            ].notna().all().all() and "episode" in episodes
     except KeyError:
         have, complete = (len(episodes), 0, 0), False
     want = (done["episodes"], done["successes"], done["violations"])
