@@ -19,4 +19,5 @@ if [ -z "$as_root" ]; then
   echo "warning: ${missing[*]} missing and no root or sudo to install them" >&2
   exit 0
 fi
+echo "installing ${missing[*]} with apt-get (needs the network; a minute or two)..." >&2
 "$as_root" apt-get update -qq && "$as_root" apt-get install -y -qq "${missing[@]}"
