@@ -1,5 +1,6 @@
-"""How trials run (S36): one trial under its lock, a local process pool, submitit (Slurm or its
-local executor). `run_one` is what every way runs; pool and submitit workers import it by name.
+"""How trials run (S36): one trial under its lock (`run_one`, what every way runs), submitit (Slurm
+or its local executor), and the one line of a stopped batch; the local process pool is
+`srlvic.pool`. Pool and submitit workers import `run_one` by name.
 """
 
 from __future__ import annotations
