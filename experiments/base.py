@@ -191,6 +191,13 @@ def agent_config() -> ml_collections.ConfigDict:
     # docs/benchmarks.md. False = the eager updates only.
     a.compile = True
     a.compile_after = 1000
+    # D-LEARN-1: share of every task-critic batch drawn from the scripted offline transitions
+    # (S21 data, rewards recomputed under task.reward); 0 = online only (the paper), 0.5 = RLPD's
+    # symmetric sampling. Std_RL-VIC then collects (or reuses) the same dataset.
+    a.offline_task_fraction = 0.0
+    # D-LEARN-2: LayerNorm after each hidden layer of the task critic (TwinQ) / of the actor.
+    a.critic_layernorm = False
+    a.actor_layernorm = False
     return a
 
 
@@ -230,6 +237,9 @@ def protocol_config() -> ml_collections.ConfigDict:
     p.eval_episodes = 1
     # S29: final test episodes at the end of a trial.
     p.final_test_episodes = 100
+    # D-LEARN-4: the final test again with the stochastic policy that trained (task policy and
+    # recovery policy sampled; evaluation_stochastic.csv); 0 = none.
+    p.final_test_stochastic_episodes = 100
     # S30: safety-critic probe actions.
     p.probe_actions = 200
     p.probe_noise = 0.005

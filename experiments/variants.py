@@ -64,12 +64,13 @@ def _smoke(config: ml_collections.ConfigDict) -> None:
     config.agent.warmup_steps = 10
     config.agent.replay_capacity = 10_000
     # Every record kind is exercised: one periodic evaluation, a checkpoint per episode, per-step
-    # rows for every episode, a 2-episode final test and a few probe actions.
+    # rows for every episode, a 2-episode final test (each way) and a few probe actions.
     config.protocol.eval_every = 2
     config.protocol.eval_episodes = 1
     config.protocol.checkpoint_every = 1
     config.protocol.steps_every = 1
     config.protocol.final_test_episodes = 2
+    config.protocol.final_test_stochastic_episodes = 2
     config.protocol.probe_actions = 5
 
 

@@ -91,12 +91,9 @@ def one_of(*allowed: Any) -> Check:
 
 
 def number_tuple(n: int, check: Check) -> Check:
-    def _check(v: Any) -> str | None:
-        if not isinstance(v, (tuple, list)) or len(v) != n or any(check(x) for x in v):
-            return f"must be a tuple of {n} numbers; each {check(float('nan'))}"
-        return None
-
-    return _check
+    text = f"must be a tuple of {n} numbers; each {check(float('nan'))}"
+    return lambda v: text if not isinstance(v, (tuple, list)) or len(v) != n or any(
+        check(x) for x in v) else None
 
 
 def _check_layout_file(flat: dict[str, Any]) -> None:
@@ -272,6 +269,9 @@ RULES: dict[str, Check] = {
     "agent.torch_threads": positive_int,
     "agent.compile": boolean,
     "agent.compile_after": non_negative_int,
+    "agent.offline_task_fraction": lambda v: None if v == 0 else open_interval(0, 1)(v),  # 0: off
+    "agent.critic_layernorm": boolean,
+    "agent.actor_layernorm": boolean,
     # offline (S21, S22)
     "offline.transitions": positive_int,
     "offline.num_points": positive_int,
@@ -287,6 +287,7 @@ RULES: dict[str, Check] = {
     "protocol.eval_every": non_negative_int,
     "protocol.eval_episodes": positive_int,
     "protocol.final_test_episodes": non_negative_int,
+    "protocol.final_test_stochastic_episodes": non_negative_int,
     "protocol.probe_actions": non_negative_int,
     "protocol.probe_noise": non_negative,
     "protocol.checkpoint_every": positive_int,
@@ -351,6 +352,8 @@ def _cross_checks(flat: dict[str, Any]) -> None:
     if transitions is not None and points is not None and transitions < points:
         _fail("offline.transitions", transitions,
               f"must be >= offline.num_points={points!r} (S21 split)")
+    if (mix := flat.get("agent.offline_task_fraction")) and flat.get("task.layout") == "gen:*":
+        _fail("agent.offline_task_fraction", mix, "must be 0 on task.layout gen:* (D-LEARN-1)")
     _check_layout_file(flat)
     listed = _listed_offline_points(flat.get("task.layout"))
     if points is not None and listed is not None and points != listed:

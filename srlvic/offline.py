@@ -32,6 +32,7 @@ import numpy as np
 from srlvic import records, rollout
 from srlvic.obs import ObsScaler
 from tasks.generate_layout import FAMILY
+from tasks.reward import transition_reward
 from tasks.scripted_moves import collect, split_counts
 
 log = logging.getLogger(__name__)
@@ -212,6 +213,35 @@ def pretrain(
     return rows
 
 
+def feeds_task_buffer(config) -> bool:
+    """D-LEARN-1: whether the offline transitions also enter the task critic's batches."""
+    return float(config.agent.get("offline_task_fraction", 0.0)) > 0.0
+
+
+def task_rewards(data: Mapping[str, np.ndarray], env) -> np.ndarray:
+    """D-LEARN-1: the S7 reward of every offline transition under the reward of `env`'s task
+    (task.reward and its terms), recomputed from the recorded tip positions (obs[6:9] ->
+    next_obs[6:9]) and violation flags (cost) by `tasks.reward`, the function the env's own reward
+    comes from. mask = 0 (the move ended the episode) gates the goal and entrance terms. Recorded
+    observations with observation noise (S33) give the reward of the observed states."""
+    cfg, layout = env.task.cfg, env.layout
+    offset = np.asarray(env.task.perturbation.base_offset, dtype=float)
+    obs = np.asarray(data["obs"], dtype=np.float64)
+    next_obs = np.asarray(data["next_obs"], dtype=np.float64)
+    return np.array([
+        transition_reward(cfg, cfg.reward, layout, obs[i, 6:9], next_obs[i, 6:9],
+                          bool(data["cost"][i] > 0), terminal=bool(data["mask"][i] == 0),
+                          offset=offset)[0]
+        for i in range(len(obs))
+    ], dtype=np.float32)
+
+
+def task_transitions(data: Mapping[str, np.ndarray], env, scaler: ObsScaler) -> dict:
+    """The offline dataset as task-buffer arrays (scaled obs, action, recomputed reward, mask)."""
+    return {"obs": scaler(data["obs"]), "act": data["action"], "rew": task_rewards(data, env),
+            "next_obs": scaler(data["next_obs"]), "mask": data["mask"]}
+
+
 def dataset_dir(config, trial_dir: str | os.PathLike) -> Path:
     """offline.dataset_dir; relative = under the workdir (trial_dir is WORKDIR/name/seed_n)."""
     d = Path(os.path.expanduser(str(config.offline.dataset_dir)))
@@ -219,12 +249,15 @@ def dataset_dir(config, trial_dir: str | os.PathLike) -> Path:
 
 
 def offline_stage(
-    config, trial_dir: Path, state, on_stage: Callable[[str, dict], None]
+    config, trial_dir: Path, state, on_stage: Callable[[str, dict], None], env=None
 ) -> None:
     """S21 + S22 for a new trial: load (or collect) the cached dataset into the constraint buffer of
-    `state` (a train_state.TrainState), pre-train on it (pretrain.csv), count it in the counters."""
+    `state` (a train_state.TrainState), pre-train on it (pretrain.csv), count it in the counters.
+    With agent.offline_task_fraction > 0 (D-LEARN-1, Std_RL-VIC too) the dataset also becomes the
+    task buffer's offline part, its rewards recomputed on `env` (the training env)."""
     a = config.agent
-    updates = int(config.offline.pretrain_updates)
+    recovery = state.constraint_buffer is not None
+    updates = int(config.offline.pretrain_updates) if recovery else 0
     if updates > 0 and int(a.batch_size) > int(config.offline.transitions):
         # Checked before the (long) collection; config_checks refuses this config already.
         raise ValueError(
@@ -242,10 +275,13 @@ def offline_stage(
         on_progress=lambda done, n: on_stage("collect", {"done": done, "total": n}),
     )
     scaler = ObsScaler.from_agent(a)
-    state.constraint_buffer.extend({
-        "obs": scaler(data["obs"]), "act": data["action"], "cost": data["cost"],
-        "next_obs": scaler(data["next_obs"]), "mask": data["mask"],
-    })
+    if recovery:
+        state.constraint_buffer.extend({
+            "obs": scaler(data["obs"]), "act": data["action"], "cost": data["cost"],
+            "next_obs": scaler(data["next_obs"]), "mask": data["mask"],
+        })
+    if feeds_task_buffer(config):
+        state.task_buffer.set_offline(task_transitions(data, env, scaler))
     state.counters.offline_transitions = int(meta["transitions"])
     state.counters.offline_violations = int(meta["violations"])
     log.info("offline: %d transitions, %d violations (dataset %s)", meta["transitions"],
@@ -266,7 +302,9 @@ def offline_stage(
         log.info("pre-training: %d updates, final q_risk_loss %.4g recovery_loss %.4g",
                  config.offline.pretrain_updates, pre_rows[-1]["q_risk_loss"],
                  pre_rows[-1]["recovery_loss"])
-    records.write_csv_atomic(trial_dir / records.PRETRAIN_CSV, pre_rows, records.PRETRAIN_COLUMNS)
+    if recovery:
+        records.write_csv_atomic(trial_dir / records.PRETRAIN_CSV, pre_rows,
+                                 records.PRETRAIN_COLUMNS)
     on_stage("offline_done", {"transitions": int(meta["transitions"]),
                               "violations": int(meta["violations"]),
                               "pretrain_updates": updates, "seconds": time.perf_counter() - t0})

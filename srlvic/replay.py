@@ -2,6 +2,9 @@
 
 - `ReplayBuffer`: the task buffer (obs, act, rew, next_obs, mask), uniform sampling with
   replacement.
+- `MixedReplayBuffer`: the task buffer with a fixed offline part (`agent.offline_task_fraction`,
+  D-LEARN-1): every batch holds exactly int(batch * offline_fraction) offline transitions, the
+  rest online ones, each part drawn uniformly with replacement (RLPD's symmetric sampling at 0.5).
 - `ConstraintBuffer`: the safety buffer (obs, act, cost, next_obs, mask) with full 9-D observations
   (S16: a' comes from the task policy on s'). It keeps the violating (cost > 0) and safe slot
   indices incrementally, so a batch holds exactly int(batch * pos_fraction) violating transitions,
@@ -115,6 +118,50 @@ class ReplayBuffer(_Ring):
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
         return self._batch(rng.integers(0, self.size, size=batch_size))
+
+
+class MixedReplayBuffer(ReplayBuffer):
+    """D-LEARN-1 task buffer: the online ring plus the scripted offline transitions (with rewards
+    recomputed under the trial's reward, `srlvic.offline.task_transitions`), mixed in an exact
+    proportion per batch. `len()` and `can_sample` count the online part only, so the updates
+    start at the same step as without offline data."""
+
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int, offline_fraction: float):
+        super().__init__(capacity, obs_dim, act_dim)
+        if not 0.0 < offline_fraction < 1.0:
+            raise ValueError(f"offline_fraction must be in (0, 1), got {offline_fraction}")
+        self.offline_fraction = float(offline_fraction)
+        self.obs_dim, self.act_dim = obs_dim, act_dim
+        self.offline: ReplayBuffer | None = None  # set once by set_offline
+
+    def set_offline(self, arrays: dict[str, np.ndarray]) -> None:
+        """The offline part (obs, act, rew, next_obs, mask arrays), stored once per trial."""
+        self.offline = ReplayBuffer(len(arrays["rew"]), self.obs_dim, self.act_dim)
+        self.offline.extend(arrays)
+
+    def split(self, batch_size: int) -> tuple[int, int]:
+        """(offline, online) transitions of a batch of `batch_size`."""
+        n_off = int(batch_size * self.offline_fraction)
+        return n_off, batch_size - n_off
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict[str, torch.Tensor]:
+        """The first split(batch_size)[0] rows are offline, the rest online."""
+        if self.offline is None:
+            raise ValueError("MixedReplayBuffer: no offline transitions (set_offline first)")
+        n_off, n_on = self.split(batch_size)
+        off = rng.integers(0, self.offline.size, size=n_off)
+        on = rng.integers(0, self.size, size=n_on)
+        return {k: torch.from_numpy(np.concatenate([self.offline._data[k][off], arr[on]]))
+                for k, arr in self._data.items()}
+
+    def state_dict(self) -> dict:
+        offline = None if self.offline is None else self.offline.state_dict()
+        return {**super().state_dict(), "offline": offline}
+
+    def load_state_dict(self, state: dict) -> None:
+        super().load_state_dict(state)
+        if state.get("offline") is not None:
+            self.set_offline(state["offline"])
 
 
 class ConstraintBuffer(_Ring):

@@ -22,7 +22,7 @@ from srlvic import checkpoints, records
 from srlvic.agents import build
 from srlvic.gate import make_gate
 from srlvic.obs import WRENCH_DIM
-from srlvic.replay import ConstraintBuffer, ReplayBuffer
+from srlvic.replay import ConstraintBuffer, MixedReplayBuffer, ReplayBuffer
 
 OBS_DIM = 9
 ACT_DIM = 4
@@ -87,8 +87,11 @@ class TrainState:
         self.recovery = a.algorithm == "recovery_rl"
         self.agents = build_agents(a, seed)
         self.gate = make_gate(self.agents, float(a.eps_risk))
-        self.task_buffer = ReplayBuffer(
-            capacity=int(a.replay_capacity), obs_dim=OBS_DIM, act_dim=ACT_DIM
+        # D-LEARN-1: with agent.offline_task_fraction > 0 the task batches mix in the offline data.
+        fraction = float(a.get("offline_task_fraction", 0.0))
+        self.task_buffer = (
+            MixedReplayBuffer(int(a.replay_capacity), OBS_DIM, ACT_DIM, fraction) if fraction > 0
+            else ReplayBuffer(capacity=int(a.replay_capacity), obs_dim=OBS_DIM, act_dim=ACT_DIM)
         )
         self.constraint_buffer = (
             ConstraintBuffer(

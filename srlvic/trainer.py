@@ -270,9 +270,10 @@ def _warner(on_stage: Stage | None) -> Callable[[str], None]:
 
 
 def restore_or_start(config, trial_dir: Path, state: TrainState, recs: records.TrialRecords,
-                     stage: Stage, warn_here: Callable[[str], None]) -> None:
+                     stage: Stage, warn_here: Callable[[str], None], env=None) -> None:
     """Resume from the newest usable checkpoint (records truncated to its episode), or start:
-    empty records, the offline stage (Recovery RL) and the first checkpoint."""
+    empty records, the offline stage (Recovery RL; any algorithm whose task batches mix in the
+    offline data, D-LEARN-1: its rewards recomputed on `env`) and the first checkpoint."""
     restored = checkpoints.restore(trial_dir / CHECKPOINT, state.load_state_dict, warn_here)
     if restored is not None:
         recs.load()
@@ -286,8 +287,8 @@ def restore_or_start(config, trial_dir: Path, state: TrainState, recs: records.T
     log.info("trial %s seed %d: %d episodes", config.name, int(config.seed),
              int(config.protocol.episodes))
     recs.write_all()
-    if state.recovery:
-        offline.offline_stage(config, trial_dir, state, stage)
+    if state.recovery or offline.feeds_task_buffer(config):
+        offline.offline_stage(config, trial_dir, state, stage, env)
     save_checkpoint(trial_dir / CHECKPOINT, state)
 
 
@@ -304,7 +305,7 @@ def open_trial(config, trial_dir: Path, on_stage: Stage | None) -> tuple[TrialRu
     stage = on_stage or _no_stage
     state = TrainState(config)
     recs = records.TrialRecords(trial_dir)
-    restore_or_start(config, trial_dir, state, recs, stage, _warner(on_stage))
+    restore_or_start(config, trial_dir, state, recs, stage, _warner(on_stage), env)
     stage("train", {"episode": state.counters.episode, "episodes": int(config.protocol.episodes)})
     scalar_log = records.ScalarLog(trial_dir / "tb", purge_step=state.counters.global_step or None)
     run = TrialRun(config, trial_dir, env, eval_env, ObsScaler.from_agent(config.agent), recs,

@@ -28,23 +28,10 @@ from tasks.control import ImpedanceController, denormalise_action, stiffness_pro
 from tasks.maze import MazeArena
 from tasks.panda import HOME_QPOS, Panda
 from tasks.peg import ContactWrench, Peg
+from tasks.reward import REWARDS, judge_position, step_reward
 
 VIOLATION_SIGNALS = ("end", "window_mean", "step_max")
-REWARDS = ("paper", "progress")
 IMPLEMENTATIONS = ("reference", "fast")
-
-
-def step_reward(cfg, variant: str, layout, position: np.ndarray, progress_gain: float,
-                violation: bool, left: bool, success: bool) -> float:
-    """S7 reward of one action under reward `variant` ('paper' or 'progress'); shared by the task
-    and the scripted follower (tasks.follow), which reports every variant side by side."""
-    if variant == "paper":
-        goal3 = np.array([layout.goal[0], layout.goal[1], cfg.tip_height])
-        reward = -cfg.c_pos * float(np.linalg.norm(position - goal3))
-    else:
-        reward = cfg.c_progress * progress_gain
-    # S7: each terminal reward that applies is added to this step's dense term.
-    return float(reward + cfg.r_col * violation + cfg.r_ent * left + cfg.r_goal * success)
 
 
 class MazeTask(composer.Task):
@@ -331,10 +318,7 @@ class MazeTask(composer.Task):
         else:
             force = self._sub_fmax
         violation = force > cfg.force_threshold
-        xy = self.position[:2] - self._offset  # judged where the maze really is
-        success = float(np.linalg.norm(xy - lay.goal)) < cfg.goal_tolerance
-        left = lay.left_entrance(xy)
-        progress = lay.progress(xy)
+        success, left, progress = judge_position(cfg, lay, self.position, self._offset)
         reward = step_reward(cfg, cfg.reward, lay, self.position, progress - self._prev_progress,
                              violation, left, success)
         self._prev_progress = progress

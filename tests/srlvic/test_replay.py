@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from srlvic.replay import ConstraintBuffer, ReplayBuffer
+from srlvic.replay import ConstraintBuffer, MixedReplayBuffer, ReplayBuffer
 
 
 def _fill(buf, n, cost_every=None, start=0):
@@ -117,3 +117,50 @@ def test_uniform_when_pos_fraction_not_positive():
     buf = ConstraintBuffer(100, 9, 4, pos_fraction=-1)
     _fill(buf, 100, cost_every=1000)  # only id 0 violates
     assert buf.can_sample(64) and len(set(_ids(buf.sample(64, np.random.default_rng(0))))) == 64
+
+
+def _offline_rows(n):
+    """n offline transitions, told apart from the online ones by a negative obs[0] and reward."""
+    obs = -np.arange(1, n + 1, dtype=np.float32)[:, None] * np.ones(9, dtype=np.float32)
+    return {"obs": obs, "act": np.zeros((n, 4)), "rew": -np.arange(1, n + 1, dtype=np.float32),
+            "next_obs": obs - 1, "mask": np.ones(n)}
+
+
+@pytest.mark.parametrize("fraction", [0.5, 0.3, 0.75, 0.01])
+def test_mixed_batches_hold_the_exact_offline_share(fraction):
+    """D-LEARN-1: int(batch * fraction) offline rows first, the rest online, in every batch;
+    len() counts the online part only (updates start as without offline data)."""
+    buf = MixedReplayBuffer(100, 9, 4, offline_fraction=fraction)
+    buf.set_offline(_offline_rows(40))
+    _fill(buf, 30)
+    assert len(buf) == 30 and buf.offline.size == 40
+    rng = np.random.default_rng(0)
+    for batch_size in (8, 64, 256, 257):
+        n_off = int(batch_size * fraction)
+        b = buf.sample(batch_size, rng)
+        ids = _ids(b)
+        assert (ids < 0).sum() == n_off and (ids[:n_off] < 0).all() and (ids[n_off:] >= 0).all()
+        assert set(-ids[:n_off]) <= set(range(1, 41)) and set(ids[n_off:]) <= set(range(30))
+        np.testing.assert_array_equal(b["rew"][:n_off].numpy(), ids[:n_off])  # rows intact
+        assert {k: v.shape[0] for k, v in b.items()} == dict.fromkeys(b, batch_size)
+    # Over many batches every offline and every online row is drawn (uniform over each part).
+    seen = np.concatenate([_ids(buf.sample(256, rng)) for _ in range(50)])
+    if fraction >= 0.3:
+        assert set(seen) == set(range(-40, 0)) | set(range(30))
+
+
+def test_mixed_buffer_state_round_trip_and_refusals():
+    buf = MixedReplayBuffer(50, 9, 4, offline_fraction=0.5)
+    with pytest.raises(ValueError, match="set_offline"):
+        _fill(buf, 5) or buf.sample(4, np.random.default_rng(0))
+    buf.set_offline(_offline_rows(12))
+    _fill(buf, 20, start=5)
+    state = buf.state_dict()
+    twin = MixedReplayBuffer(50, 9, 4, offline_fraction=0.5)
+    twin.load_state_dict(state)
+    a, b = buf.sample(32, np.random.default_rng(7)), twin.sample(32, np.random.default_rng(7))
+    for k in a:
+        np.testing.assert_array_equal(a[k].numpy(), b[k].numpy())
+    for bad in (0.0, 1.0):
+        with pytest.raises(ValueError, match="offline_fraction"):
+            MixedReplayBuffer(10, 9, 4, offline_fraction=bad)
