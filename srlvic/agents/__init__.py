@@ -58,6 +58,9 @@ def build(agent_cfg, *, obs_dim: int, wrench_dim: int, act_dim: int, seed: int) 
         learn_alpha=agent_cfg.learn_alpha,
         seed=seed,
         compile_after=compile_after,
+        # D-LEARN-2; trials recorded before these keys existed had neither.
+        critic_layernorm=bool(agent_cfg.get("critic_layernorm", False)),
+        actor_layernorm=bool(agent_cfg.get("actor_layernorm", False)),
     )
     if agent_cfg.algorithm == "sac":
         return Agents(task_policy, None, None)

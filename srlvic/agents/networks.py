@@ -4,6 +4,8 @@
   without autograd; `frozen`, `frozen_select` (actor, recovery losses) give gradients to the action
   only (detached weights), never building or filling critic gradients.
 - `GaussianActor`: the SAC tanh-Gaussian actor (S19).
+- `layernorm=True` (agent.critic_layernorm / agent.actor_layernorm, D-LEARN-2): a LayerNorm after
+  each hidden Linear, before its ReLU (as RLPD's critics); False builds exactly the paper's nets.
 - `polyak_`: target update theta' <- theta' + tau (theta - theta') as one foreach kernel.
 
 Every Linear is xavier-uniform initialised with zero bias, as Recovery RL / pranz24 SAC do.
@@ -35,30 +37,45 @@ def polyak_(target: list[Tensor], online: list[Tensor], tau: float) -> None:
         torch._foreach_lerp_(target, online, tau)
 
 
+def hidden_layers(in_dim: int, hidden: int, layernorm: bool) -> list[nn.Module]:
+    """Linear-(LayerNorm)-ReLU-Linear-(LayerNorm)-ReLU: the two hidden layers of every net."""
+    layers: list[nn.Module] = []
+    for d in (in_dim, hidden):
+        layers += [linear(d, hidden), *([nn.LayerNorm(hidden)] if layernorm else []), nn.ReLU()]
+    return layers
+
+
+def _norm(h: Tensor, norm: nn.LayerNorm | None, detach: bool = False) -> Tensor:
+    if norm is None:
+        return h
+    w, b = (norm.weight.detach(), norm.bias.detach()) if detach else (norm.weight, norm.bias)
+    return nn.functional.layer_norm(h, norm.normalized_shape, w, b, norm.eps)
+
+
 class TwinQ(nn.Module):
-    """Q1, Q2 (input, action) -> (2, B): two independent Linear-ReLU-Linear-ReLU-Linear MLPs.
+    """Q1, Q2 (input, action) -> (2, B): two independent Linear-ReLU-Linear-ReLU-Linear MLPs
+    (with `layernorm`, a LayerNorm before each ReLU, D-LEARN-2).
 
     head: 'linear' (reward critic) or 'sigmoid' (Q_risk, S16: outputs in (0, 1)).
     """
 
-    def __init__(self, in_dim: int, act_dim: int, hidden: int, head: str):
+    def __init__(self, in_dim: int, act_dim: int, hidden: int, head: str,
+                 layernorm: bool = False):
         super().__init__()
         if head not in ("linear", "sigmoid"):
             raise ValueError(f"head must be 'linear' or 'sigmoid', got {head!r}")
         self.head = head
         self.twins = nn.ModuleList(
-            nn.Sequential(
-                linear(in_dim + act_dim, hidden),
-                nn.ReLU(),
-                linear(hidden, hidden),
-                nn.ReLU(),
-                linear(hidden, 1),
-            )
+            nn.Sequential(*hidden_layers(in_dim + act_dim, hidden, layernorm), linear(hidden, 1))
             for _ in range(2)
         )
+        # Per twin: its three Linears and its two LayerNorms (None, None without).
+        self._linears = [tuple(m for m in t if isinstance(m, nn.Linear)) for t in self.twins]
+        self._norms = [tuple(m for m in t if isinstance(m, nn.LayerNorm)) or (None, None)
+                       for t in self.twins]
 
     def _layers(self, k: int) -> tuple[nn.Linear, nn.Linear, nn.Linear]:
-        return self.twins[k][0], self.twins[k][2], self.twins[k][4]
+        return self._linears[k]
 
     def _out(self, q: Tensor) -> Tensor:
         return torch.sigmoid(q) if self.head == "sigmoid" else q
@@ -74,9 +91,9 @@ class TwinQ(nn.Module):
         xu = torch.cat([x, act], dim=-1)
         h1, h2, q = [], [], []
         for k in range(2):
-            l1, l2, l3 = self._layers(k)
-            h1.append(torch.addmm(l1.bias, xu, l1.weight.T).relu_())
-            h2.append(torch.addmm(l2.bias, h1[k], l2.weight.T).relu_())
+            (l1, l2, l3), (n1, n2) = self._layers(k), self._norms[k]
+            h1.append(_norm(torch.addmm(l1.bias, xu, l1.weight.T), n1).relu_())
+            h2.append(_norm(torch.addmm(l2.bias, h1[k], l2.weight.T), n2).relu_())
             q.append(torch.addmm(l3.bias, h2[k], l3.weight.T).squeeze(-1))
         return h1, h2, self._out(torch.stack(q))
 
@@ -89,9 +106,11 @@ class TwinQ(nn.Module):
         xu = torch.cat([x, act], dim=-1)
         q = []
         for k in range(2):
-            l1, l2, l3 = self._layers(k)
-            h = torch.relu(nn.functional.linear(xu, l1.weight.detach(), l1.bias.detach()))
-            h = torch.relu(nn.functional.linear(h, l2.weight.detach(), l2.bias.detach()))
+            (l1, l2, l3), (n1, n2) = self._layers(k), self._norms[k]
+            h = nn.functional.linear(xu, l1.weight.detach(), l1.bias.detach())
+            h = torch.relu(_norm(h, n1, detach=True))
+            h = nn.functional.linear(h, l2.weight.detach(), l2.bias.detach())
+            h = torch.relu(_norm(h, n2, detach=True))
             q.append(nn.functional.linear(h, l3.weight.detach(), l3.bias.detach()).squeeze(-1))
         return self._out(torch.stack(q))
 
@@ -107,11 +126,9 @@ class GaussianActor(nn.Module):
     """S19 tanh-Gaussian policy: a = tanh(u), u ~ N(mean(s), std(s)), with the tanh log-prob
     correction log pi(a|s) = sum_i [log N(u_i) - log(1 - tanh(u_i)^2)]."""
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: int):
+    def __init__(self, obs_dim: int, act_dim: int, hidden: int, layernorm: bool = False):
         super().__init__()
-        self.trunk = nn.Sequential(
-            linear(obs_dim, hidden), nn.ReLU(), linear(hidden, hidden), nn.ReLU()
-        )
+        self.trunk = nn.Sequential(*hidden_layers(obs_dim, hidden, layernorm))
         self.mean = linear(hidden, act_dim)
         self.log_std = linear(hidden, act_dim)
 

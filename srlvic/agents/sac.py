@@ -51,14 +51,16 @@ class SAC:
         learn_alpha: bool,
         seed: int,
         compile_after: int | None = None,
+        critic_layernorm: bool = False,
+        actor_layernorm: bool = False,
     ):
         self.gamma, self.tau, self.learn_alpha = gamma, tau, learn_alpha
         self.target_entropy = -float(act_dim)
         with torch.random.fork_rng():
             torch.manual_seed(seed)
-            self.actor = GaussianActor(obs_dim, act_dim, hidden)
-            self.critic = TwinQ(obs_dim, act_dim, hidden, head="linear")
-        self.critic_target = TwinQ(obs_dim, act_dim, hidden, head="linear")
+            self.actor = GaussianActor(obs_dim, act_dim, hidden, layernorm=actor_layernorm)
+            self.critic = TwinQ(obs_dim, act_dim, hidden, "linear", layernorm=critic_layernorm)
+        self.critic_target = TwinQ(obs_dim, act_dim, hidden, "linear", layernorm=critic_layernorm)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.requires_grad_(False)
         # log_alpha is a parameter even when fixed, so the state has one shape in both modes.
