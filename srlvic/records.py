@@ -57,6 +57,7 @@ def step_columns(rows: Sequence[Mapping[str, Any]]) -> tuple[str, ...]:
 EPISODES_CSV = "episodes.csv"
 EVALS_CSV = "evals.csv"
 EVALUATION_CSV = "evaluation.csv"
+EVALUATION_STOCHASTIC_CSV = "evaluation_stochastic.csv"  # the stochastic final test (D-LEARN-4)
 STEPS_CSV = "steps.csv"
 PRETRAIN_CSV = "pretrain.csv"
 

@@ -21,6 +21,8 @@ from srlvic.train_state import EVAL_ENV, derived_seed
 
 # seed_base of the final test (S29) and of `python -m srlvic.evaluate`: both draw the same starts.
 FINAL_TEST_SEED_BASE = (1,)
+# Purpose suffix of a stochastic test episode's policy-noise seeds (D-LEARN-4).
+POLICY_NOISE = 1
 
 
 def make_env(config, seed: int, training: bool = False):
@@ -115,14 +117,25 @@ def run_episode(
     return EpisodeResult(row, step_rows)
 
 
+def _policy_generators(agents) -> list:
+    """The sampling generators of the policies that act: task policy, recovery policy."""
+    return [p.generator for p in (agents.task_policy, agents.recovery_policy) if p is not None]
+
+
 def evaluate_policy(
     config, agents, env, episodes: int, *, seed_base: tuple[int, ...] = (), gate=None,
     steps_out: list[dict[str, Any]] | None = None,
-    before_step: Callable[[], None] | None = None,
+    before_step: Callable[[], None] | None = None, deterministic: bool = True,
 ) -> list[dict[str, Any]]:
     """Deterministic test episodes (S18, S29): task mean action, recovery mean action, gate on,
     nothing stored, no training counter touched. Episode i reseeds `env` from
     (config.seed, *seed_base, i), so the same call gives the same episodes.
+
+    `deterministic=False` (D-LEARN-4): the policies that trained, sampled as in training (task
+    policy and recovery policy), same starts as the deterministic episodes of the same seed_base.
+    Their noise comes from the learners' own generators, reseeded per episode from
+    (config.seed, *seed_base, i, POLICY_NOISE) and restored afterwards, so the test is
+    reproducible and leaves the learners' state as it found it.
 
     Returns the S37 rows (episode = 0..episodes-1); given `steps_out`, the steps.csv rows of every
     episode are appended to it; `before_step()` runs before each action (srlvic.video records
@@ -132,16 +145,24 @@ def evaluate_policy(
     a = config.agent
     scaler = ObsScaler.from_agent(a)
     gate = gate if gate is not None else make_gate(agents, float(a.eps_risk))
-    policy = agents.task_policy
+    policy, seed = agents.task_policy, int(config.seed)
+    generators = [] if deterministic else _policy_generators(agents)
+    saved = [g.get_state() for g in generators]
     rows = []
-    for i in range(int(episodes)):
-        env.seed(derived_seed(int(config.seed), EVAL_ENV, *seed_base, i))
-        res = run_episode(
-            env, scaler, gate, lambda s: policy.act(s, True), True,
-            seed=int(config.seed), episode=i, record_steps=steps_out is not None,
-            before_step=before_step,
-        )
-        rows.append(res.row)
-        if steps_out is not None:
-            steps_out.extend(res.step_rows)
+    try:
+        for i in range(int(episodes)):
+            env.seed(derived_seed(seed, EVAL_ENV, *seed_base, i))
+            for j, g in enumerate(generators):
+                g.manual_seed(derived_seed(seed, EVAL_ENV, *seed_base, i, POLICY_NOISE, j))
+            res = run_episode(
+                env, scaler, gate, lambda s: policy.act(s, deterministic), deterministic,
+                seed=seed, episode=i, record_steps=steps_out is not None,
+                before_step=before_step,
+            )
+            rows.append(res.row)
+            if steps_out is not None:
+                steps_out.extend(res.step_rows)
+    finally:
+        for g, state in zip(generators, saved, strict=True):
+            g.set_state(state)
     return rows

@@ -230,27 +230,49 @@ def train(run: TrialRun, state: TrainState, progress: Callable[[dict], None] | N
     return False, False
 
 
+def _test_summary(rows: list[dict]) -> dict:
+    return {
+        "episodes": len(rows),
+        "successes": int(sum(r["success"] for r in rows)),
+        "violations": int(sum(r["violation"] for r in rows)),
+        "entrance_exits": int(sum(r["left_entrance"] for r in rows)),
+        "mean_return": float(np.mean([r["return"] for r in rows])) if rows else math.nan,
+    }
+
+
+def _final_test_run(run: TrialRun, state: TrainState, deterministic: bool) -> dict | None:
+    """One way of the final test: its episodes -> its CSV; its summary (None when 0 episodes
+    are asked for the stochastic way)."""
+    proto = run.config.protocol
+    if deterministic:
+        name, episodes, csv = "final_test", int(proto.final_test_episodes), records.EVALUATION_CSV
+    else:
+        name, csv = "final_test_stochastic", records.EVALUATION_STOCHASTIC_CSV
+        episodes = int(proto.final_test_stochastic_episodes)
+        if episodes == 0:
+            return None
+    run.stage(name, {"episodes": episodes})
+    rows = evaluate_policy(run.config, state.agents, run.eval_env, episodes,
+                           seed_base=FINAL_TEST_SEED_BASE, gate=state.gate,
+                           deterministic=deterministic)
+    records.write_csv_atomic(run.trial_dir / csv, rows, records.EVALUATION_COLUMNS)
+    return _test_summary(rows)
+
+
 def final_test(run: TrialRun, state: TrainState, budget_reached: bool) -> dict:
-    """S29: `final_test_episodes` deterministic episodes -> evaluation.csv; the summary -> DONE."""
+    """S29: `final_test_episodes` deterministic episodes -> evaluation.csv (the paper's test, the
+    one the findings judge), then D-LEARN-4: `final_test_stochastic_episodes` episodes of the
+    sampled policies from the same starts -> evaluation_stochastic.csv; the summary -> DONE."""
     config, c = run.config, state.counters
-    episodes = int(config.protocol.final_test_episodes)
-    run.stage("final_test", {"episodes": episodes})
     t0 = time.perf_counter()
-    rows = evaluate_policy(config, state.agents, run.eval_env, episodes,
-                           seed_base=FINAL_TEST_SEED_BASE, gate=state.gate)
-    records.write_csv_atomic(run.trial_dir / records.EVALUATION_CSV, rows,
-                             records.EVALUATION_COLUMNS)
+    tests = {"final_test": _final_test_run(run, state, True)}
+    stochastic = _final_test_run(run, state, False)
+    if stochastic is not None:
+        tests["final_test_stochastic"] = stochastic
     summary = {
         "name": config.name, "seed": int(config.seed), "budget_reached": budget_reached,
         **c.counts(), "train_wall_time_s": c.wall_time_s,
-        "wall_time_s": c.wall_time_s + (time.perf_counter() - t0),
-        "final_test": {
-            "episodes": len(rows),
-            "successes": int(sum(r["success"] for r in rows)),
-            "violations": int(sum(r["violation"] for r in rows)),
-            "entrance_exits": int(sum(r["left_entrance"] for r in rows)),
-            "mean_return": float(np.mean([r["return"] for r in rows])) if rows else math.nan,
-        },
+        "wall_time_s": c.wall_time_s + (time.perf_counter() - t0), **tests,
     }
     records.write_json_atomic(run.trial_dir / DONE, summary)
     log.info("done: %s", summary)
