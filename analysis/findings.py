@@ -7,7 +7,8 @@ Std_RL-VIC; Recovery RL with `task.constant_stiffness` 300 or 1000 is SRL-K300 o
 with variable stiffness (0) SRL-VIC. Per role and seed the study table holds cumulative successes S
 and violations V over training, the ratio (S + 1) / (V + 1), the first success episode, the
 success rate over the last `last` training episodes, the recovery share of executed actions, the
-training hours (S32) and the 100-episode final test (S29). Then each finding gets a verdict:
+training hours (S32) and the 100-episode final test (S29; the stochastic final test of the
+sampled policies alongside, D-LEARN-4, shown but never judged). Then each finding gets a verdict:
 
 - F1: SRL-VIC has the best mean ratio of the four, and successes in every seed.
 - F2: Std_RL-VIC has the second-best mean ratio, with successes.
@@ -67,7 +68,7 @@ def cohort(group: str, experiment: str) -> str:
 
 def study_table(runs: Runs, last: int = 50) -> pd.DataFrame:
     """One row per trial: role, seed and the study columns (module docstring)."""
-    table = ladder_table(runs.episodes, runs.evaluation, last)
+    table = ladder_table(runs.episodes, runs.evaluation, last, runs.evaluation_stochastic)
     if table.empty:
         return table
     info = {}
@@ -222,6 +223,8 @@ def findings_markdown(table: pd.DataFrame, verdicts: dict[str, list[dict[str, An
     cols = ["cohort", "role", "experiment", "seed", "episodes", "env_steps", "successes",
             "violations", "ratio", "first_success", f"success_last{last}", "recovery_share",
             "train_hours", "test_successes", "test_violations"]
+    cols += [c for c in ("test_stochastic_successes", "test_stochastic_violations")
+             if c in table and table[c].notna().any()]
     md = ["## Study table", "", _md_table(table.sort_values(["cohort", "role", "seed"])[cols]),
           ""]
     for name, found in verdicts.items():

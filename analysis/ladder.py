@@ -5,7 +5,8 @@
 Reads `RUNS/<scenario>/<config.name>/seed_<n>/` (any grouping analysis.load accepts; the group is
 the scenario) and prints one row per trial: training episodes, the first success episode, the
 success rate over the last `last` training episodes, successes, violations, the recovery share
-of executed actions, the mean furthest progress over the last episodes, and the final test.
+of executed actions, the mean furthest progress over the last episodes, and the final test
+(deterministic; `test_stochastic_*` the sampled policies' test where a trial has one, D-LEARN-4).
 Then, per scenario and experiment, how many seeds reached 80 % success over the last episodes.
 Nothing here imports training code.
 """
@@ -23,15 +24,29 @@ from analysis.load import load_runs
 TARGET_RATE = 0.8
 
 
-def ladder_table(episodes: pd.DataFrame, evaluation: pd.DataFrame, last: int = 50) -> pd.DataFrame:
-    """One row per (group, experiment, seed); see the module docstring."""
+def _of_trial(frame: pd.DataFrame, group, exp, seed) -> pd.DataFrame:
+    if frame.empty:
+        return frame
+    return frame[(frame["group"] == group) & (frame["experiment"] == exp) & (frame["seed"] == seed)]
+
+
+def ladder_table(episodes: pd.DataFrame, evaluation: pd.DataFrame, last: int = 50,
+                 evaluation_stochastic: pd.DataFrame | None = None) -> pd.DataFrame:
+    """One row per (group, experiment, seed); see the module docstring. Given
+    `evaluation_stochastic` (Runs.evaluation_stochastic), the stochastic test's columns too."""
     rows = []
     for (group, exp, seed), ep in episodes.groupby(["group", "experiment", "seed"], sort=True):
         ep = ep.sort_values("episode")
         tail = ep.tail(last)
         wins = ep.loc[ep["success"].astype(bool), "episode"]
-        test = evaluation[(evaluation["group"] == group) & (evaluation["experiment"] == exp)
-                          & (evaluation["seed"] == seed)]
+        test = _of_trial(evaluation, group, exp, seed)
+        both = {}
+        if evaluation_stochastic is not None:
+            sto = _of_trial(evaluation_stochastic, group, exp, seed)
+            both = {"test_stochastic_episodes": len(sto),
+                    "test_stochastic_successes": int(sto["success"].sum()) if len(sto) else None,
+                    "test_stochastic_violations": int(sto["violation"].sum()) if len(sto)
+                    else None}
         rows.append({
             "scenario": group, "experiment": exp, "seed": int(seed),
             "episodes": len(ep), "env_steps": int(ep["steps"].sum()),
@@ -43,10 +58,11 @@ def ladder_table(episodes: pd.DataFrame, evaluation: pd.DataFrame, last: int = 5
             f"progress_last{last}_m": float(tail["progress_m"].mean()),
             "test_episodes": len(test),
             "test_successes": int(test["success"].sum()) if len(test) else None,
-            "test_violations": int(test["violation"].sum()) if len(test) else None,
+            "test_violations": int(test["violation"].sum()) if len(test) else None, **both,
         })
     table = pd.DataFrame(rows)
-    for col in ("first_success", "test_successes", "test_violations"):
+    for col in ("first_success", "test_successes", "test_violations",
+                "test_stochastic_successes", "test_stochastic_violations"):
         if col in table:
             table[col] = table[col].astype("Int64")
     return table
@@ -91,7 +107,7 @@ def main(argv):
         print(f"error: --runs={F.runs}: no trial records (episodes.csv) found under it",
               file=sys.stderr)
         sys.exit(2)
-    table = ladder_table(runs.episodes, runs.evaluation, F.last)
+    table = ladder_table(runs.episodes, runs.evaluation, F.last, runs.evaluation_stochastic)
     summary = target_summary(table, F.last)
     if F.json:
         print(json.dumps({"trials": table.to_dict("records"),

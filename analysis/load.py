@@ -13,7 +13,9 @@ the runs directory, so both `RUNS/<config.name>/seed_<n>/` and one extra groupin
 Every optional record may be missing or empty; the matching frame is then empty. Nothing here
 imports the training code, so a report can be built from copied records on any machine.
 
-The final test (S29) is read from `evaluation.csv` only (the trainer's record). Post-hoc tests of
+The final test (S29) is read from `evaluation.csv` only (the trainer's record); the trainer's
+stochastic final test (D-LEARN-4) from `evaluation_stochastic.csv` into `evaluation_stochastic`.
+Post-hoc tests of
 `python -m srlvic.evaluate` are `evaluation_<layout>_<N>ep.csv` (older runs: `evaluation_<layout>
 .csv`) and go to `evaluation_layouts` with `layout` and `episodes_per_seed` columns.
 
@@ -52,6 +54,7 @@ PROBE_COLUMNS = [
 _SEED_DIR = re.compile(r"^seed_(\d+)$")
 _POSTHOC_FILE = re.compile(r"^evaluation_(.+)_(\d+)ep\.csv$")
 _LEGACY_LAYOUT_FILE = re.compile(r"^evaluation_(.+)\.csv$")
+STOCHASTIC_FILE = "evaluation_stochastic.csv"  # the trainer's, not a post-hoc test (D-LEARN-4)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,6 +90,8 @@ class Runs:
     mazes: dict[Path, dict[str, Any]]  # trial path -> maze.json
     # trials left out: (path, why), e.g. an unreadable config.json or a config hash mismatch
     excluded: list[tuple[Path, str]] = dataclasses.field(default_factory=list)
+    # the final test of the sampled policies (D-LEARN-4; empty for trials without one)
+    evaluation_stochastic: pd.DataFrame = dataclasses.field(default_factory=pd.DataFrame)
 
     def label_of(self, trial: Trial) -> str:
         return self.labels[trial.path]
@@ -276,7 +281,8 @@ def load_runs(runs_dir: str | os.PathLike) -> Runs:
     trials = find_trials(runs_dir, excluded)
     labels = _labels(trials)
     parts: dict[str, list[pd.DataFrame]] = {
-        k: [] for k in ["episodes", "evals", "evaluation", "layouts", "steps", "probe"]}
+        k: [] for k in ["episodes", "evals", "evaluation", "stochastic", "layouts", "steps",
+                        "probe"]}
     rows, mazes = [], {}
     for trial in trials:
         label = labels[trial.path]
@@ -286,9 +292,12 @@ def load_runs(runs_dir: str | os.PathLike) -> Runs:
         rows.append(_config_row(trial, label, episodes))
         parts["episodes"].append(_tag(episodes, trial, label))
         for key, fname in [("evals", "evals.csv"), ("evaluation", "evaluation.csv"),
-                           ("steps", "steps.csv"), ("probe", "probe.csv")]:
+                           ("stochastic", STOCHASTIC_FILE), ("steps", "steps.csv"),
+                           ("probe", "probe.csv")]:
             parts[key].append(_tag(_read_csv(trial.path / fname), trial, label))
         for file in sorted(trial.path.glob("evaluation_*.csv")):
+            if file.name == STOCHASTIC_FILE:
+                continue
             match = _POSTHOC_FILE.match(file.name) or _LEGACY_LAYOUT_FILE.match(file.name)
             frame = _tag(_read_csv(file), trial, label)
             if not frame.empty:  # the file name names the layout (rows may name it too)
@@ -314,4 +323,5 @@ def load_runs(runs_dir: str | os.PathLike) -> Runs:
         probe=_concat(parts["probe"], PROBE_COLUMNS),
         mazes=mazes,
         excluded=excluded,
+        evaluation_stochastic=_concat(parts["stochastic"], EPISODE_COLUMNS),
     )

@@ -167,6 +167,12 @@ def _tables_section(runs: Runs) -> list[str]:
     md.append("Totals over seeds; `*_per_seed` are means over seeds; recovery_use = recovery "
               "actions / all actions.\n\n")
     md.append(markdown_table(metrics.final_test_table(runs.evaluation)))
+    if not runs.evaluation_stochastic.empty:
+        md.append("\n### Final test, stochastic policy (evaluation_stochastic.csv)\n\n")
+        md.append("The sampled task and recovery policies that trained, from the same starts as "
+                  "the deterministic test above (D-LEARN-4); the findings judge the "
+                  "deterministic one.\n\n")
+        md.append(markdown_table(metrics.final_test_table(runs.evaluation_stochastic)))
     if not runs.evaluation_layouts.empty:
         md.append("\n### Post-hoc tests, other layouts (S34)\n\n")
         md.append("`python -m srlvic.evaluate` runs (evaluation_<layout>_<N>ep.csv); the table "
