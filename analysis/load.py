@@ -13,7 +13,9 @@ the runs directory, so both `RUNS/<config.name>/seed_<n>/` and one extra groupin
 Every optional record may be missing or empty; the matching frame is then empty. Nothing here
 imports the training code, so a report can be built from copied records on any machine.
 
-The final test (S29) is read from `evaluation.csv` only (the trainer's record). Post-hoc tests of
+The final test (S29) is read from `evaluation.csv` only (the trainer's record); the trainer's
+stochastic final test (D-LEARN-4) from `evaluation_stochastic.csv` into `evaluation_stochastic`.
+Post-hoc tests of
 `python -m srlvic.evaluate` are `evaluation_<layout>_<N>ep.csv` (older runs: `evaluation_<layout>
 .csv`) and go to `evaluation_layouts` with `layout` and `episodes_per_seed` columns.
 
@@ -54,6 +56,7 @@ NUMERIC_COLUMNS = set(EPISODE_COLUMNS + STEP_COLUMNS + PROBE_COLUMNS + [
 _SEED_DIR = re.compile(r"^seed_(\d+)$")
 _POSTHOC_FILE = re.compile(r"^evaluation_(.+)_(\d+)ep\.csv$")
 _LEGACY_LAYOUT_FILE = re.compile(r"^evaluation_(.+)\.csv$")
+STOCHASTIC_FILE = "evaluation_stochastic.csv"  # the trainer's, not a post-hoc test (D-LEARN-4)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,6 +92,8 @@ class Runs:
     mazes: dict[Path, dict[str, Any]]  # trial path -> maze.json
     # trials left out: (path, why), e.g. an unreadable config.json or a config hash mismatch
     excluded: list[tuple[Path, str]] = dataclasses.field(default_factory=list)
+    # the final test of the sampled policies (D-LEARN-4; empty for trials without one)
+    evaluation_stochastic: pd.DataFrame = dataclasses.field(default_factory=pd.DataFrame)
 
     def label_of(self, trial: Trial) -> str:
         return self.labels[trial.path]
@@ -339,10 +344,12 @@ def _read_trial(trial: Trial) -> dict[str, Any]:
         episodes = episodes.sort_values("episode", kind="stable").reset_index(drop=True)
     frames = {"episodes": episodes}
     for key, fname in [("evals", "evals.csv"), ("evaluation", "evaluation.csv"),
-                       ("steps", "steps.csv"), ("probe", "probe.csv")]:
+                       ("stochastic", STOCHASTIC_FILE), ("steps", "steps.csv"),
+                       ("probe", "probe.csv")]:
         frames[key] = _read_csv(trial.path / fname)
     frames["layouts"] = [(file, _read_csv(file))
-                         for file in sorted(trial.path.glob("evaluation_*.csv"))]
+                         for file in sorted(trial.path.glob("evaluation_*.csv"))
+                         if file.name != STOCHASTIC_FILE]
     return frames
 
 
@@ -360,12 +367,13 @@ def load_runs(runs_dir: str | os.PathLike) -> Runs:
     trials = [t for t in found if t.path in read]
     labels = _labels(trials)
     parts: dict[str, list[pd.DataFrame]] = {
-        k: [] for k in ["episodes", "evals", "evaluation", "layouts", "steps", "probe"]}
+        k: [] for k in ["episodes", "evals", "evaluation", "stochastic", "layouts", "steps",
+                        "probe"]}
     rows, mazes = [], {}
     for trial in trials:
         label, frames = labels[trial.path], read[trial.path]
         rows.append(_config_row(trial, label, frames["episodes"]))
-        for key in ["episodes", "evals", "evaluation", "steps", "probe"]:
+        for key in ["episodes", "evals", "evaluation", "stochastic", "steps", "probe"]:
             parts[key].append(_tag(frames[key], trial, label))
         for file, raw in frames["layouts"]:
             match = _POSTHOC_FILE.match(file.name) or _LEGACY_LAYOUT_FILE.match(file.name)
@@ -393,4 +401,5 @@ def load_runs(runs_dir: str | os.PathLike) -> Runs:
         probe=_concat(parts["probe"], PROBE_COLUMNS),
         mazes=mazes,
         excluded=excluded,
+        evaluation_stochastic=_concat(parts["stochastic"], EPISODE_COLUMNS),
     )

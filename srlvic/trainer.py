@@ -230,29 +230,51 @@ def train(run: TrialRun, state: TrainState, progress: Callable[[dict], None] | N
     return False, False
 
 
+def _test_summary(rows: list[dict]) -> dict:
+    return {
+        "episodes": len(rows),
+        "successes": int(sum(r["success"] for r in rows)),
+        "violations": int(sum(r["violation"] for r in rows)),
+        "entrance_exits": int(sum(r["left_entrance"] for r in rows)),
+        "mean_return": float(np.mean([r["return"] for r in rows])) if rows else math.nan,
+    }
+
+
+def _final_test_run(run: TrialRun, state: TrainState, deterministic: bool) -> dict | None:
+    """One way of the final test: its episodes -> its CSV; its summary (None when 0 episodes
+    are asked for the stochastic way)."""
+    proto = run.config.protocol
+    if deterministic:
+        name, episodes, csv = "final_test", int(proto.final_test_episodes), records.EVALUATION_CSV
+    else:
+        name, csv = "final_test_stochastic", records.EVALUATION_STOCHASTIC_CSV
+        episodes = int(proto.final_test_stochastic_episodes)
+        if episodes == 0:
+            return None
+    run.stage(name, {"episodes": episodes})
+    rows = evaluate_policy(run.config, state.agents, run.eval_env, episodes,
+                           seed_base=FINAL_TEST_SEED_BASE, gate=state.gate,
+                           deterministic=deterministic)
+    records.write_csv_atomic(run.trial_dir / csv, rows, records.EVALUATION_COLUMNS)
+    return _test_summary(rows)
+
+
 def final_test(run: TrialRun, state: TrainState, budget_reached: bool,
                before_done: Callable[[Any], None] | None = None) -> dict:
-    """S29: `final_test_episodes` deterministic episodes -> evaluation.csv; then
-    `before_done(agents)` (the launcher's probe), and the summary -> DONE, last (D-REL-5)."""
+    """S29: `final_test_episodes` deterministic episodes -> evaluation.csv (the paper's test, the
+    one the findings judge), then D-LEARN-4: `final_test_stochastic_episodes` episodes of the
+    sampled policies from the same starts -> evaluation_stochastic.csv; then `before_done(agents)`
+    (the launcher's probe), and the summary -> DONE, last (D-REL-5)."""
     config, c = run.config, state.counters
-    episodes = int(config.protocol.final_test_episodes)
-    run.stage("final_test", {"episodes": episodes})
     t0 = time.perf_counter()
-    rows = evaluate_policy(config, state.agents, run.eval_env, episodes,
-                           seed_base=FINAL_TEST_SEED_BASE, gate=state.gate)
-    records.write_csv_atomic(run.trial_dir / records.EVALUATION_CSV, rows,
-                             records.EVALUATION_COLUMNS)
+    tests = {"final_test": _final_test_run(run, state, True)}
+    stochastic = _final_test_run(run, state, False)
+    if stochastic is not None:
+        tests["final_test_stochastic"] = stochastic
     summary = {
         "name": config.name, "seed": int(config.seed), "budget_reached": budget_reached,
         **c.counts(), "train_wall_time_s": c.wall_time_s,
-        "wall_time_s": c.wall_time_s + (time.perf_counter() - t0),
-        "final_test": {
-            "episodes": len(rows),
-            "successes": int(sum(r["success"] for r in rows)),
-            "violations": int(sum(r["violation"] for r in rows)),
-            "entrance_exits": int(sum(r["left_entrance"] for r in rows)),
-            "mean_return": float(np.mean([r["return"] for r in rows])) if rows else math.nan,
-        },
+        "wall_time_s": c.wall_time_s + (time.perf_counter() - t0), **tests,
     }
     if before_done is not None:
         before_done(state.agents)
@@ -274,9 +296,10 @@ def _warner(on_stage: Stage | None) -> Callable[[str], None]:
 
 
 def restore_or_start(config, trial_dir: Path, state: TrainState, recs: records.TrialRecords,
-                     stage: Stage, warn_here: Callable[[str], None]) -> None:
+                     stage: Stage, warn_here: Callable[[str], None], env=None) -> None:
     """Resume from the newest usable checkpoint (records truncated to its episode), or start:
-    empty records, the offline stage (Recovery RL) and the first checkpoint."""
+    empty records, the offline stage (Recovery RL; any algorithm whose task batches mix in the
+    offline data, D-LEARN-1: its rewards recomputed on `env`) and the first checkpoint."""
     restored = checkpoints.restore(trial_dir / CHECKPOINT, state.load_state_dict, warn_here)
     if restored is not None:
         recs.load()
@@ -290,8 +313,8 @@ def restore_or_start(config, trial_dir: Path, state: TrainState, recs: records.T
     log.info("trial %s seed %d: %d episodes", config.name, int(config.seed),
              int(config.protocol.episodes))
     recs.write_all()
-    if state.recovery:
-        offline.offline_stage(config, trial_dir, state, stage)
+    if state.recovery or offline.feeds_task_buffer(config):
+        offline.offline_stage(config, trial_dir, state, stage, env)
     save_checkpoint(trial_dir / CHECKPOINT, state)
 
 
@@ -308,7 +331,7 @@ def open_trial(config, trial_dir: Path, on_stage: Stage | None) -> tuple[TrialRu
     stage = on_stage or _no_stage
     state = TrainState(config)
     recs = records.TrialRecords(trial_dir)
-    restore_or_start(config, trial_dir, state, recs, stage, _warner(on_stage))
+    restore_or_start(config, trial_dir, state, recs, stage, _warner(on_stage), env)
     stage("train", {"episode": state.counters.episode, "episodes": int(config.protocol.episodes)})
     scalar_log = records.ScalarLog(trial_dir / "tb", purge_step=state.counters.global_step or None)
     run = TrialRun(config, trial_dir, env, eval_env, ObsScaler.from_agent(config.agent), recs,
