@@ -14,7 +14,7 @@ import ml_collections
 
 from srlvic.cli import LaunchError, quiet_library_logs
 from srlvic.identity import config_dict, prepare_trial, tuples
-from srlvic.progress import TrialView, format_duration, summary_line
+from srlvic.progress import Slots, TrialView, format_duration, queued_line, summary_line
 
 
 def check_resumable(path: str) -> None:
@@ -70,7 +70,7 @@ def run_one(
             from srlvic.probe import probe_run
 
             stage("probe", {"actions": int(config.protocol.probe_actions)})
-            probe_run(path)
+            probe_run(path, on_progress=lambda done: stage("probe_step", {"done": done}))
     summary.update(trial_dir=path, run_wall_s=time.perf_counter() - start)
     if offline_s:
         summary["offline_wall_s"] = offline_s[0]
@@ -170,7 +170,11 @@ def run_pool(
     ctx = mp.get_context("spawn")
     q = ctx.Queue()
     threads = int(trials[0][0].agent.torch_threads)
-    views = {i: TrialView(cfg, i, show_progress) for i, (cfg, _) in enumerate(trials)}
+    slots = Slots()  # a bar per running trial; queued ones get theirs when they start
+    views = {i: TrialView(cfg, i, show_progress, slots) for i, (cfg, _) in enumerate(trials)}
+    plan = queued_line(trials, workers)
+    if plan and show_progress:
+        print(plan, file=sys.stderr)
 
     def dispatch(item) -> None:
         key, kind, payload = item
@@ -197,6 +201,7 @@ def run_pool(
                 for fut in [f for f in pending if f.done()]:
                     pending.discard(fut)
                     key = futures[fut]
+                    views[key].close()
                     try:
                         results[key] = fut.result()
                     except BaseException as e:  # a failed trial must not stop its siblings

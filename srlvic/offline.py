@@ -182,9 +182,37 @@ def load_or_collect(
     return data, meta
 
 
+# Update functions this process has compiled (torch.compile keeps them for the process's life),
+# keyed by the update and the shapes that would make it compile again.
+_COMPILED: set[tuple] = set()
+
+
+def compile_starts(key: tuple, compile_after: int | None, opt, on_stage) -> float | None:
+    """The console's line before a one-off torch.compile (D-UX-2): if the next update of `key`
+    (name, shapes) is its first compiled one in this process, says so and returns the start time
+    (for its 'compile_done' line), else None."""
+    from srlvic.agents import fused
+
+    if compile_after is None or key in _COMPILED or not fused.use_compiled(compile_after, opt):
+        return None
+    _COMPILED.add(key)
+    on_stage("compile", {"update": key[0]})
+    return time.perf_counter()
+
+
+def compile_done(key: tuple, start: float | None, on_stage) -> None:
+    if start is not None:
+        on_stage("compile_done", {"update": key[0], "seconds": time.perf_counter() - start})
+
+
+def risk_key(agents, batch_size: int) -> tuple:
+    return ("safety critic", batch_size, sum(p.numel() for p in agents.safety_critic._online))
+
+
 def pretrain(
     agents, constraint_buffer, updates: int, batch_size: int, log_every: int,
     rng: np.random.Generator, on_log: Callable[[dict], None] | None = None,
+    on_stage: Callable[[str, dict], None] | None = None,
 ) -> list[dict]:
     """S22: `updates` steps of Q_risk + recovery policy on the constraint buffer (offline data).
 
@@ -195,11 +223,15 @@ def pretrain(
     from srlvic.agents import update_risk
 
     rows: list[dict] = []
+    key, critic = risk_key(agents, batch_size), agents.safety_critic
     for u in range(1, int(updates) + 1):
+        start = None if on_stage is None else compile_starts(key, critic.compile_after,
+                                                             critic.opt, on_stage)
         info = update_risk(
             agents.safety_critic, agents.recovery_policy, agents.task_policy,
             constraint_buffer.sample(batch_size, rng),
         )
+        compile_done(key, start, on_stage)
         if u % max(int(log_every), 1) == 0 or u == updates:
             row = {
                 "update": u,
@@ -262,11 +294,13 @@ def offline_stage(
             state.agents, state.constraint_buffer, updates,
             int(a.batch_size), int(config.offline.log_every), state.batch_rng,
             on_log=lambda row: on_stage("pretrain", {"done": row["update"], "total": updates}),
+            on_stage=on_stage,
         )
         log.info("pre-training: %d updates, final q_risk_loss %.4g recovery_loss %.4g",
                  config.offline.pretrain_updates, pre_rows[-1]["q_risk_loss"],
                  pre_rows[-1]["recovery_loss"])
     records.write_csv_atomic(trial_dir / records.PRETRAIN_CSV, pre_rows, records.PRETRAIN_COLUMNS)
+    state.counters.offline_wall_s = time.perf_counter() - t0  # a part of the trial's time (D-UX-4)
     on_stage("offline_done", {"transitions": int(meta["transitions"]),
-                              "violations": int(meta["violations"]),
-                              "pretrain_updates": updates, "seconds": time.perf_counter() - t0})
+                              "violations": int(meta["violations"]), "pretrain_updates": updates,
+                              "seconds": state.counters.offline_wall_s})

@@ -7,13 +7,14 @@ start observation's wrench (max over the twin heads, as the gate judges it) and 
 did (|F| at the end of the action, violation). Writes probe.csv:
 probe, start_x, start_y, kx, ky, dpx, dpy, k_norm, dp_norm, risk, force_norm, violation
 (m, N/m, N; kx, ky are the commanded stiffness before the projection of S12). The launcher writes
-probe.csv after training; an existing probe.csv is only replaced with --overwrite.
+probe.csv after training; run on such a trial, the command shows that probe, `--out=FILE`
+writes a new one beside it and `--overwrite` replaces it.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -34,7 +35,8 @@ _PROBE = 30
 
 
 def probe_rows(
-    config, safety_critic, env, n: int, rng: np.random.Generator
+    config, safety_critic, env, n: int, rng: np.random.Generator,
+    on_progress: Callable[[int], None] | None = None,
 ) -> list[dict[str, Any]]:
     import torch
 
@@ -64,16 +66,20 @@ def probe_rows(
             "risk": risk, "force_norm": float(info["force_norm"]),
             "violation": bool(info["violation"]),
         })
+        if on_progress is not None:
+            on_progress(i + 1)
     return rows
 
 
 def probe_run(
-    run: str, n: int | None = None, overwrite: bool = False
+    run: str, n: int | None = None, overwrite: bool = False, out: str | None = None,
+    on_progress: Callable[[int], None] | None = None,
 ) -> tuple[str, list[dict[str, Any]]]:
-    """Probes a finished trial's safety critic and writes probe.csv; returns (path, rows)."""
+    """Probes a finished trial's safety critic and writes probe.csv (or `out`, a file name in
+    the trial directory or a path); returns (path, rows)."""
     from srlvic import rollout, train_state
 
-    path = os.path.join(run, PROBE_CSV)
+    path = os.path.join(run, out or PROBE_CSV)
     refuse_existing(path, overwrite)
     config, agents = load_trial(run)
     if agents.safety_critic is None:
@@ -85,7 +91,7 @@ def probe_run(
     env = rollout.make_env(config, train_state.derived_seed(seed, _PROBE))
     rng = np.random.default_rng(train_state.derived_seed(seed, _PROBE, 1))
     n = int(config.protocol.probe_actions) if n is None else int(n)
-    rows = probe_rows(config, agents.safety_critic, env, n, rng)
+    rows = probe_rows(config, agents.safety_critic, env, n, rng, on_progress)
     records.write_csv_atomic(path, rows, PROBE_COLUMNS)
     return path, rows
 
@@ -97,18 +103,41 @@ def _define_flags() -> None:
     flags.DEFINE_integer(
         "actions", None, "Probe actions (default: the trial's protocol.probe_actions)."
     )
-    flags.DEFINE_boolean("overwrite", False, "Replace an existing probe.csv.")
+    flags.DEFINE_string("out", None, "Write a new probe to this file (a name in the trial "
+                        "directory, e.g. probe_1000.csv, or a path) instead of probe.csv.")
+    flags.DEFINE_boolean("overwrite", False, "Replace an existing probe.csv (or --out file).")
+
+
+def probe_summary(path: str, rows: Sequence[Mapping[str, Any]]) -> str:
+    """One line: actions, violations, and how the critic's risk separates them (D-UX-5)."""
+    hit = [str(r["violation"]) in ("True", "1", "true") for r in rows]
+    viol = [float(r["risk"]) for r, h in zip(rows, hit, strict=True) if h]
+    safe = [float(r["risk"]) for r, h in zip(rows, hit, strict=True) if not h]
+
+    def mean(xs: list[float]) -> str:
+        return f"{np.mean(xs):.2f}" if xs else "-"
+
+    return (f"{path}: {len(rows)} probe actions, {len(viol)} violations; mean risk "
+            f"{mean(viol)} on the violating actions, {mean(safe)} on the others")
 
 
 def main(argv: Sequence[str]) -> None:
+    import csv
+
     from absl import flags
 
     FLAGS = flags.FLAGS
 
     def work() -> str:
-        path, rows = probe_run(FLAGS.run, FLAGS.actions, FLAGS.overwrite)
-        viol = sum(r["violation"] for r in rows)
-        return f"{path}: {len(rows)} probe actions, {viol} violations"
+        path = os.path.join(FLAGS.run or "", FLAGS.out or PROBE_CSV)
+        if not FLAGS.out and not FLAGS.overwrite and os.path.isfile(path):
+            # The launcher probes every finished Recovery RL trial: show that probe (D-UX-5).
+            with open(path, newline="") as f:
+                rows = list(csv.DictReader(f))
+            return (probe_summary(path, rows) + " (the trial's own probe; --out=FILE writes "
+                    "a new one, --overwrite replaces it)")
+        path, rows = probe_run(FLAGS.run, FLAGS.actions, FLAGS.overwrite, FLAGS.out)
+        return probe_summary(path, rows)
 
     run_tool(argv, work, {"run": "a trial directory"}, counts=("actions",))
 

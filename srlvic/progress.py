@@ -1,10 +1,19 @@
-"""The console view of trials (S38 progress): a tqdm bar per trial, a line per stage, and the one
-summary line each trial ends with. Nothing here changes a record.
+"""The console view of trials: one progress bar per running trial, reset at every stage so each
+stage has its own unit, rate and ETA, a line per stage, and the one summary line a trial ends with.
+Nothing here changes a record.
+
+The stages of a trial, in order (D-UX-1): offline data (scripted moves), pre-training (updates),
+training (environment steps, the step budget's unit, with episodes, successes and violations
+beside it), the final test (episodes) and the safety-critic probe (actions). A one-off
+`torch.compile` of an update gets a line before it starts and one when it is done; the step
+budget that ends training gets a line. A queued trial of a pool has no bar until it starts.
 """
 
 from __future__ import annotations
 
+import re
 import sys
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -12,42 +21,19 @@ import ml_collections
 
 from srlvic.cli import last_line
 
-
-def _progress_text(counters: Mapping[str, Any]) -> dict[str, Any]:
-    """The live counters shown beside a bar: cumulative successes, violations, recovery actions."""
-    def pick(key: str) -> Any:
-        return counters.get(key, "?")
-
-    return {"succ": pick("successes"), "viol": pick("violations"), "rec": pick("recovery_steps")}
-
-
-def _episodes_done(counters: Mapping[str, Any]) -> int | None:
-    """run_trial's counters: `episodes` = training episodes finished (Counters.counts)."""
-    done = counters.get("episodes")
-    return done if isinstance(done, int) else None
+# What one torch.compile of an update costs on a 2-core machine (D-UX-2: 60-100 s alone, about
+# 200 s while other work shares the cores; the line after it gives the measured time).
+COMPILE_ESTIMATE_S = 120
+# Requirement and decision IDs stay in the code and the docs; the console shows none (D-UX-3).
+_ID = r"(?:S\d{1,2}|[BD]-[A-Z]+(?:-\d+)?)"
+_ID_PATTERNS = (re.compile(rf"\s*\({_ID}(?:[,/ ]+{_ID})*\)"), re.compile(rf",\s*{_ID}(?=\))"))
 
 
-def _bar(config: ml_collections.ConfigDict, position: int, enabled: bool):
-    from tqdm import tqdm
-
-    return tqdm(
-        total=config.protocol.episodes,
-        desc=f"{config.name} seed {config.seed}",
-        position=position,
-        unit="ep",
-        dynamic_ncols=True,
-        leave=True,
-        disable=not enabled,
-    )
-
-
-def _update_bar(bar, counters: Mapping[str, Any]) -> None:
-    done = _episodes_done(counters)
-    if done is not None:
-        bar.n = min(done, bar.total)
-    else:
-        bar.n += 1
-    bar.set_postfix(_progress_text(counters), refresh=True)
+def plain(text: str) -> str:
+    """`text` without requirement IDs: 'collecting (S21)' -> 'collecting'."""
+    for pattern in _ID_PATTERNS:
+        text = pattern.sub("", text)
+    return text
 
 
 def format_duration(seconds: float) -> str:
@@ -60,60 +46,195 @@ def format_duration(seconds: float) -> str:
     return f"{s // 3600} h {s % 3600 // 60:02d} min"
 
 
-class TrialView:
-    """The console view of one trial: its tqdm bar and one line per stage (S38 progress)."""
+def trial_time(done: Mapping[str, Any]) -> dict[str, float | None]:
+    """THE time of a trial (D-UX-4): offline stage + training + final test, summed over every run
+    of it (resumes included), from its DONE summary. Summaries written before `time_s` existed
+    give training + final test (`wall_time_s`) and no offline part."""
+    parts = done.get("time_s")
+    if isinstance(parts, Mapping):
+        return {k: float(parts[k]) for k in ("offline", "training", "final_test", "total")}
+    total = done.get("wall_time_s")
+    training = done.get("train_wall_time_s")
+    return {"offline": None, "training": None if training is None else float(training),
+            "final_test": None if training is None or total is None
+            else float(total) - float(training),
+            "total": None if total is None else float(total)}
 
-    def __init__(self, config: ml_collections.ConfigDict, position: int, enabled: bool):
-        self.bar = _bar(config, position, enabled)
+
+def time_text(done: Mapping[str, Any]) -> str | None:
+    """'1 h 05 min (offline 4 min 10 s, training 48 min 02 s, final test 12 min 40 s)'."""
+    t = trial_time(done)
+    if t["total"] is None:
+        return None
+    parts = [f"{name} {format_duration(t[key])}" for name, key in
+             (("offline", "offline"), ("training", "training"), ("final test", "final_test"))
+             if t[key] is not None]
+    return format_duration(t["total"]) + (f" ({', '.join(parts)})" if parts else "")
+
+
+class Slots:
+    """The screen lines of a pool's bars: a starting trial takes the lowest free one."""
+
+    def __init__(self) -> None:
+        self.used: set[int] = set()
+
+    def take(self) -> int:
+        slot = min(set(range(len(self.used) + 1)) - self.used)
+        self.used.add(slot)
+        return slot
+
+    def give(self, slot: int) -> None:
+        self.used.discard(slot)
+
+
+def queued_line(trials, workers: int) -> str | None:
+    """The pool's plan: which trials start now and which wait (they get a bar when they start)."""
+    names = [f"{cfg.name} seed {cfg.seed}" for cfg, _ in trials]
+    if len(names) <= workers:
+        return None
+    return (f"{len(names)} trials on {workers} workers: {', '.join(names[:workers])} start now; "
+            f"queued: {', '.join(names[workers:])}")
+
+
+class TrialView:
+    """The console view of one trial: one bar, reset per stage, and one line per stage event.
+    The bar is made at the trial's first event, so a queued trial shows nothing and ticks not."""
+
+    def __init__(self, config: ml_collections.ConfigDict, position: int, enabled: bool,
+                 slots: Slots | None = None):
         self.enabled = enabled
         self.label = f"[{config.name}] seed {config.seed}"
+        self.desc = f"{config.name} s{config.seed}"
+        self.horizon = int(config.task.horizon)
+        self.position, self.slots = position, slots
+        self.bar = None
+        self.episodes = int(config.protocol.episodes)
+        self.compile_start: float | None = None
 
     def line(self, text: str) -> None:
         if self.enabled:
             from tqdm import tqdm
 
-            tqdm.write(f"{self.label}: {text}", file=sys.stderr)
+            tqdm.write(f"{self.label}: {plain(text)}", file=sys.stderr)
+
+    def _stage_bar(self, what: str, total: int, unit: str, initial: int = 0) -> None:
+        """A new stage: the bar restarts with its own total, unit, rate and ETA."""
+        if not self.enabled:
+            return
+        from tqdm import tqdm
+
+        if self.bar is None:
+            if self.slots is not None:
+                self.position = self.slots.take()
+            self.bar = tqdm(total=total, position=self.position, dynamic_ncols=True,
+                            leave=self.slots is None, unit=unit, mininterval=1.0)
+        self.bar.unit = unit
+        self.bar.set_description_str(f"{self.desc} {what}", refresh=False)
+        self.bar.set_postfix_str("", refresh=False)
+        self.bar.reset(total=total)
+        if initial:
+            self.bar.n = initial
+            self.bar.refresh()
+
+    def _advance(self, done: int, postfix: str = "") -> None:
+        if self.bar is not None:
+            self.bar.n = min(int(done), self.bar.total or int(done))
+            self.bar.set_postfix_str(postfix, refresh=False)
+            self.bar.refresh()
 
     def episode(self, counters: Mapping[str, Any]) -> None:
-        _update_bar(self.bar, counters)
+        """After each training episode: steps done, then episodes, successes and violations."""
+        self._advance(int(counters.get("global_steps", 0)),
+                      f"ep {counters.get('episodes', '?')}/{self.episodes} "
+                      f"succ {counters.get('successes', '?')} viol "
+                      f"{counters.get('violations', '?')}")
 
     def stage(self, name: str, info: Mapping[str, Any]) -> None:
-        if name == "warning":  # shown with or without --progress
-            from tqdm import tqdm
+        handler = getattr(self, f"_on_{name}", None)
+        if handler is not None:
+            handler(info)
 
-            tqdm.write(f"warning: {self.label}: {info['message']}", file=sys.stderr)
-        elif name == "offline":
-            self.line(f"offline stage: loading the cached dataset {info['path']}" if info["cached"]
-                      else f"offline stage: collecting {info['transitions']} transitions (S21)")
-        elif name in ("collect", "pretrain"):
-            what = "collecting" if name == "collect" else "pre-training"
-            if name == "pretrain" and info["done"] == 0:
-                self.line(f"pre-training Q_risk and the recovery policy: {info['total']} "
-                          "updates (S22)")
-            self.bar.set_postfix_str(f"{what} {info['done']}/{info['total']}", refresh=True)
-        elif name == "offline_done":
-            self.line(f"offline stage done: {info['transitions']} transitions, "
-                      f"{info['violations']} violations, {info['pretrain_updates']} pre-training "
-                      f"updates in {format_duration(info['seconds'])}")
-        elif name == "train":
-            if info["episode"]:
-                self.line(f"training resumes at episode {info['episode']}/{info['episodes']}")
-            self.bar.n = min(int(info["episode"]), self.bar.total)
-            self.bar.set_postfix_str("training", refresh=True)
-        elif name == "final_test" and info["episodes"]:
-            self.line(f"final test: {info['episodes']} deterministic episodes (S29)")
-        elif name == "probe":
-            self.line(f"safety-critic probe: {info['actions']} actions (S30)")
+    def _on_warning(self, info) -> None:  # shown with or without --progress
+        from tqdm import tqdm
+
+        tqdm.write(f"warning: {self.label}: {plain(info['message'])}", file=sys.stderr)
+
+    def _on_offline(self, info) -> None:
+        if info["cached"]:
+            self.line(f"offline data: loading the cached dataset {info['path']}")
+        else:
+            self.line(f"offline data: collecting {info['transitions']} scripted moves "
+                      f"(cached in {info['path']} for later trials)")
+            self._stage_bar("offline data", int(info["transitions"]), "move")
+
+    def _on_collect(self, info) -> None:
+        self._advance(int(info["done"]))
+
+    def _on_pretrain(self, info) -> None:
+        if int(info["done"]) == 0:
+            self.line(f"pre-training the safety critic and the recovery policy: {info['total']} "
+                      "updates")
+            self._stage_bar("pre-training", int(info["total"]), "upd")
+        else:
+            self._advance(int(info["done"]))
+
+    def _on_offline_done(self, info) -> None:
+        self.line(f"offline stage done in {format_duration(info['seconds'])}: "
+                  f"{info['transitions']} moves, {info['violations']} violations, "
+                  f"{info['pretrain_updates']} pre-training updates")
+
+    def _on_compile(self, info) -> None:
+        self.compile_start = time.perf_counter()
+        self.line(f"compiling the {info['update']} update, about {COMPILE_ESTIMATE_S} s "
+                  "(torch.compile, once per process; the bar waits meanwhile)")
+
+    def _on_compile_done(self, info) -> None:
+        self.line(f"compiled the {info['update']} update in {format_duration(info['seconds'])}")
+
+    def _on_train(self, info) -> None:
+        budget, episodes = int(info.get("step_budget", 0)), int(info["episodes"])
+        total = budget if budget > 0 else episodes * self.horizon
+        limit = (f"{episodes} episodes or {budget} environment steps, whichever comes first"
+                 if budget > 0 else f"{episodes} episodes of at most {self.horizon} steps")
+        if info["episode"]:
+            self.line(f"training resumes at episode {info['episode']}, step "
+                      f"{info.get('global_step', 0)} ({limit})")
+        else:
+            self.line(f"training: {limit}")
+        self._stage_bar("training", total, "step", int(info.get("global_step", 0)))
+
+    def _on_budget(self, info) -> None:
+        self.line(f"step budget reached: {info['steps']} environment steps after "
+                  f"{info['episodes']} episodes; training ends here")
+
+    def _on_final_test(self, info) -> None:
+        if info["episodes"]:
+            self.line(f"final test: {info['episodes']} deterministic episodes")
+            self._stage_bar("final test", int(info["episodes"]), "ep")
+
+    def _on_final_test_episode(self, info) -> None:
+        self._advance(int(info["done"]), f"succ {info['successes']} viol {info['violations']}")
+
+    def _on_probe(self, info) -> None:
+        self.line(f"safety-critic probe: {info['actions']} single actions")
+        self._stage_bar("probe", int(info["actions"]), "act")
+
+    def _on_probe_step(self, info) -> None:
+        self._advance(int(info["done"]))
 
     def close(self) -> None:
-        self.bar.close()
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+            if self.slots is not None:
+                self.slots.give(self.position)
 
 
 def summary_line(result: dict[str, Any] | BaseException, path: str) -> str:
     """The last word on one trial: its directory, successes, violations, the final test and the
-    wall time of this run (offline stage included), rounded."""
+    trial's time with its parts (`trial_time`)."""
     if isinstance(result, BaseException):
-        return f"FAILED in {path}: {type(result).__name__}: {last_line(str(result))}"
+        return f"FAILED in {path}: {type(result).__name__}: {plain(last_line(str(result)))}"
     parts = [f"done in {result.get('trial_dir', path)}"]
     if "episodes" in result:
         parts.append(f"{result['episodes']} episodes, {result.get('successes', '?')} successes, "
@@ -122,9 +243,7 @@ def summary_line(result: dict[str, Any] | BaseException, path: str) -> str:
     if isinstance(test, Mapping) and test.get("episodes"):
         parts.append(f"final test {test['successes']}/{test['episodes']} successes, "
                      f"{test['violations']} violations")
-    wall = result.get("run_wall_s", result.get("wall_time_s"))
-    if wall is not None:
-        offline = result.get("offline_wall_s")
-        parts.append(f"wall {format_duration(wall)}" + (
-            f" (offline stage {format_duration(offline)})" if offline is not None else ""))
+    text = time_text(result)
+    if text is not None:
+        parts.append(f"time {text}")
     return "; ".join(parts)

@@ -119,6 +119,7 @@ def evaluate_policy(
     config, agents, env, episodes: int, *, seed_base: tuple[int, ...] = (), gate=None,
     steps_out: list[dict[str, Any]] | None = None,
     before_step: Callable[[], None] | None = None,
+    on_episode: Callable[[dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Deterministic test episodes (S18, S29): task mean action, recovery mean action, gate on,
     nothing stored, no training counter touched. Episode i reseeds `env` from
@@ -142,6 +143,8 @@ def evaluate_policy(
             before_step=before_step,
         )
         rows.append(res.row)
+        if on_episode is not None:  # the console's progress (final test)
+            on_episode(res.row)
         if steps_out is not None:
             steps_out.extend(res.step_rows)
     return rows

@@ -56,6 +56,7 @@ class Counters:
     entrance_exits: int = 0
     recovery_steps: int = 0
     wall_time_s: float = 0.0  # training wall time summed over every (resumed) run
+    offline_wall_s: float = 0.0  # the offline stage's wall time (collection and pre-training)
     offline_transitions: int = 0
     offline_violations: int = 0
 

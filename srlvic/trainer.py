@@ -108,12 +108,19 @@ def update_step(run: TrialRun, state: TrainState) -> None:
         return
     c, agents = state.counters, state.agents
     tb_every = max(int(run.config.protocol.tb_every), 1)
+    sac_key = ("SAC", batch_size, sum(p.numel() for p in agents.task_policy._online))
     for _ in range(int(a.updates_per_step)):
+        pol = agents.task_policy  # D-UX-2: a line before (and after) a one-off compile
+        start = offline.compile_starts(sac_key, pol.compile_after, pol.critic_opt, run.stage)
         info = agents.task_policy.update(state.task_buffer.sample(batch_size, state.batch_rng))
+        offline.compile_done(sac_key, start, run.stage)
         if state.recovery and state.constraint_buffer.can_sample(batch_size):
             batch = state.constraint_buffer.sample(batch_size, state.batch_rng)
+            key, critic = offline.risk_key(agents, batch_size), agents.safety_critic
+            start = offline.compile_starts(key, critic.compile_after, critic.opt, run.stage)
             info.update(update_risk(agents.safety_critic, agents.recovery_policy,
                                     agents.task_policy, batch))
+            offline.compile_done(key, start, run.stage)
             c.risk_updates += 1
         c.updates += 1
         if c.updates % tb_every == 0:
@@ -212,6 +219,7 @@ def train(run: TrialRun, state: TrainState, progress: Callable[[dict], None] | N
     while c.episode < total:
         if budget > 0 and c.global_step >= budget:
             log.warning("step budget %d reached after %d episodes", budget, c.episode)
+            run.stage("budget", {"steps": c.global_step, "episodes": c.episode})
             return True, False
         ep = c.episode
         res = train_episode(run, state)
@@ -236,14 +244,25 @@ def final_test(run: TrialRun, state: TrainState, budget_reached: bool) -> dict:
     episodes = int(config.protocol.final_test_episodes)
     run.stage("final_test", {"episodes": episodes})
     t0 = time.perf_counter()
+    tally = {"done": 0, "successes": 0, "violations": 0}
+
+    def tested(row: dict) -> None:
+        tally.update(done=tally["done"] + 1, successes=tally["successes"] + int(row["success"]),
+                     violations=tally["violations"] + int(row["violation"]))
+        run.stage("final_test_episode", dict(tally))
+
     rows = evaluate_policy(config, state.agents, run.eval_env, episodes,
-                           seed_base=FINAL_TEST_SEED_BASE, gate=state.gate)
+                           seed_base=FINAL_TEST_SEED_BASE, gate=state.gate, on_episode=tested)
+    test_s = time.perf_counter() - t0
     records.write_csv_atomic(run.trial_dir / records.EVALUATION_CSV, rows,
                              records.EVALUATION_COLUMNS)
     summary = {
         "name": config.name, "seed": int(config.seed), "budget_reached": budget_reached,
         **c.counts(), "train_wall_time_s": c.wall_time_s,
-        "wall_time_s": c.wall_time_s + (time.perf_counter() - t0),
+        "wall_time_s": c.wall_time_s + test_s,
+        # D-UX-4: THE trial time, one definition for console, report and study table.
+        "time_s": {"offline": c.offline_wall_s, "training": c.wall_time_s, "final_test": test_s,
+                   "total": c.offline_wall_s + c.wall_time_s + test_s},
         "final_test": {
             "episodes": len(rows),
             "successes": int(sum(r["success"] for r in rows)),
@@ -305,7 +324,9 @@ def open_trial(config, trial_dir: Path, on_stage: Stage | None) -> tuple[TrialRu
     state = TrainState(config)
     recs = records.TrialRecords(trial_dir)
     restore_or_start(config, trial_dir, state, recs, stage, _warner(on_stage))
-    stage("train", {"episode": state.counters.episode, "episodes": int(config.protocol.episodes)})
+    stage("train", {"episode": state.counters.episode, "episodes": int(config.protocol.episodes),
+                    "global_step": state.counters.global_step,
+                    "step_budget": int(config.protocol.step_budget)})
     scalar_log = records.ScalarLog(trial_dir / "tb", purge_step=state.counters.global_step or None)
     run = TrialRun(config, trial_dir, env, eval_env, ObsScaler.from_agent(config.agent), recs,
                    scalar_log, stage, saved_at=state.counters.episode)
@@ -325,8 +346,10 @@ def run_trial(
       there are checkpoints (or recorded episodes) but none is usable.
     - `progress(counters)` is called after every training episode (after any checkpoint).
     - `on_stage(name, info)` reports the stages for the console: 'offline' (start), 'collect'
-      and 'pretrain' ({done, total}), 'offline_done', 'train', 'final_test' ({episodes}), and
-      'warning' ({message}, e.g. a damaged checkpoint skipped; also in log.txt).
+      and 'pretrain' ({done, total}), 'offline_done', 'compile' / 'compile_done' (a one-off
+      torch.compile), 'train', 'budget' (the step budget ends training), 'final_test'
+      ({episodes}), 'final_test_episode' ({done, successes, violations}), and 'warning'
+      ({message}, e.g. a damaged checkpoint skipped; also in log.txt).
     - `stop_after_episodes` stops (checkpoint written, no final test, no DONE) once that many
       training episodes are done; the summary then has `stopped: True`.
     - `protocol.step_budget > 0` ends training before the first episode that would start at or
