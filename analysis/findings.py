@@ -34,6 +34,7 @@ import numpy as np
 import pandas as pd
 from absl import app, flags
 
+from analysis.clihelp import help_exits_zero
 from analysis.ladder import ladder_table
 from analysis.load import Runs, config_value, load_runs
 
@@ -270,4 +271,4 @@ if __name__ == "__main__":
     flags.DEFINE_bool("json", False, "Print one JSON object.")
     flags.DEFINE_string("out", None, "Also write the markdown here.")
     flags.DEFINE_bool("overwrite", False, "Replace an existing --out file.")
-    app.run(main)
+    app.run(main, flags_parser=help_exits_zero(app.parse_flags_with_usage))

@@ -18,6 +18,7 @@ import sys
 import pandas as pd
 from absl import app, flags
 
+from analysis.clihelp import help_exits_zero
 from analysis.load import load_runs
 
 TARGET_RATE = 0.8
@@ -106,4 +107,4 @@ if __name__ == "__main__":
     flags.DEFINE_string("runs", None, "Root of the ladder records.", required=True)
     flags.DEFINE_integer("last", 50, "Late window (training episodes).", lower_bound=1)
     flags.DEFINE_bool("json", False, "Print one JSON object.")
-    app.run(main)
+    app.run(main, flags_parser=help_exits_zero(app.parse_flags_with_usage))

@@ -29,6 +29,7 @@ import pandas as pd
 from absl import app, flags
 
 from analysis import figures, findings, generalisation, metrics
+from analysis.clihelp import help_exits_zero
 from analysis.load import Runs, config_value, load_runs
 from analysis.writable import check_writable_dir
 
@@ -324,4 +325,4 @@ def main(argv: list[str]) -> None:
 
 
 if __name__ == "__main__":
-    app.run(main, flags_parser=_parse_flags)
+    app.run(main, flags_parser=help_exits_zero(_parse_flags))

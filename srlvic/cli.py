@@ -14,7 +14,10 @@ from typing import Any
 
 import ml_collections
 
+from analysis.clihelp import existing_files, help_exits_zero, missing_file, nearest, plain
 from analysis.writable import check_writable_dir as _check_writable_dir
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 class LaunchError(Exception):
@@ -22,9 +25,22 @@ class LaunchError(Exception):
 
 
 def fail(message: str) -> None:
-    """One line on stderr, exit status 2, no traceback (S38)."""
-    print(f"error: {message}", file=sys.stderr)
+    """One line on stderr, exit status 2, no traceback (S38); no requirement IDs (D-UX-3)."""
+    print(f"error: {plain(message)}", file=sys.stderr)
     sys.exit(2)
+
+
+def experiment_files() -> list[str]:
+    """The experiment files a --config can name (experiments/*.py without base and variants)."""
+    return [f for f in existing_files("experiments/*.py", REPO)
+            if os.path.basename(f) not in ("base.py", "variants.py")]
+
+
+def _config_path(argv: Sequence[str]) -> str | None:
+    for arg in argv[1:]:
+        if arg.startswith(("--config=", "-config=")):
+            return arg.split("=", 1)[1].partition(":")[0]
+    return None
 
 
 def last_line(text: str) -> str:
@@ -59,7 +75,8 @@ def _unknown_override(argv: Sequence[str]) -> str | None:
             if not isinstance(node, ml_collections.ConfigDict) or key not in node:
                 parent = ".".join(["config", *parts[:depth]])
                 known = sorted(node.keys()) if isinstance(node, ml_collections.ConfigDict) else []
-                hint = f" ({parent} has: {', '.join(known)})" if known else ""
+                hint = nearest(key, known) or (
+                    f" ({parent} has: {', '.join(known)})" if known else "")
                 return f"--{name}: unknown config field{hint}"
             node = node[key]
     return None
@@ -69,6 +86,9 @@ def parse_flags(argv: list[str]) -> list[str]:
     """absl's parser, with every flag or config error turned into one line and exit status 2."""
     from absl import flags
 
+    path = _config_path(argv)
+    if path is not None and not os.path.isfile(path):
+        fail(missing_file("--config", path, "experiment files", experiment_files()))
     try:
         return flags.FLAGS(argv)
     except flags.Error as e:
@@ -107,7 +127,7 @@ def run_app(define_flags, main) -> None:
         main(argv)
 
     define_flags()
-    app.run(quiet_main, flags_parser=parse_flags)
+    app.run(quiet_main, flags_parser=help_exits_zero(parse_flags))
 
 
 def run_tool(

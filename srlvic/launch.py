@@ -1,24 +1,30 @@
-"""The launcher (S36, S38): decides *how* an experiment runs, never *what* it is.
+"""Run one experiment: one trial per seed, records under WORKDIR/<name>/seed_<n>/.
 
     python -m srlvic.launch --config=experiments/srl_vic.py:quick --workdir=runs
-    python -m srlvic.launch --config=experiments/srl_vic.py:quick --workdir=runs --seeds=0-2
+    python -m srlvic.launch --config=experiments/std_rl_vic.py:quick --workdir=runs --seeds=0-2
     python -m srlvic.launch ... --seeds=0-2 --launcher=slurm --slurm_partition=P --slurm_time_min=T
 
-One trial = one seed of one experiment in `DIR/<config.name>/seed_<n>/`, run by
-`srlvic.trainer.run_trial`. A batch of seeds runs in a local process pool (spawn, one torch thread
-per worker) or through submitit (Slurm, or `submitit_local` for tests). Every value is validated
-before anything is created; a bad one exits with status 2 and one line on stderr naming the field.
-Relaunching is safe: finished trials (DONE marker) are skipped, interrupted ones resume, and a trial
-directory whose config hash differs is refused. A running trial holds TRIAL/LOCK (srlvic.lock): a
-second launcher on it exits 2 naming the holder, a lock left by a killed process is taken over.
-Before any work the workdir must be a writable directory and every trial to resume must have a
-usable checkpoint. With --progress each trial gets a tqdm bar plus lines for its stages (offline
-collection, pre-training, final test, probe); every trial ends with one summary line.
+--config=FILE[:VARIANT] names an experiment file (experiments/srl_vic.py, std_rl_vic.py,
+srl_k300.py, srl_k1000.py) and a protocol variant:
+  paper  the paper's protocol (1500 episodes; the default when no variant is given)
+  quick  250 episodes or 10000 environment steps, narrower networks: about 1 h on 2 cores
+  smoke  3 short episodes, the whole pipeline in about a minute (tests)
+  example: --config=experiments/srl_vic.py:smoke
 
-This module is the command line alone: flags, validation, the plan of the batch. The parts it
-drives: `srlvic.identity` (hash, run record, trial state), `srlvic.launchers` (one trial, pool,
-submitit), `srlvic.progress` (bars and summary lines), `srlvic.cli` (one-line errors).
+--config.<path>=<value> overrides any config value (experiments/base.py lists them all, with
+their meaning); a bad path or value stops before any work with one line naming it.
+  example: --config.agent.eps_risk=0.5   (also --config.task.reward=progress,
+           --config.task.scenario=open, --config.protocol.episodes=100)
+
+Relaunching is safe: finished trials are skipped, interrupted ones resume from their last
+checkpoint, and a trial directory that holds another config is refused. Each trial shows one
+progress bar per stage (offline data, pre-training, training, final test, probe) and ends with
+one summary line.
 """
+# For developers: this module is the command line alone (flags, validation, the plan of a batch,
+# S36, S38). It drives srlvic.identity (hash, run record, trial state), srlvic.launchers (one
+# trial, the local pool, submitit), srlvic.progress (bars, summary lines) and srlvic.cli
+# (one-line errors, exit 2). A running trial holds TRIAL/LOCK (srlvic.lock).
 
 from __future__ import annotations
 

@@ -11,7 +11,6 @@ budget that ends training gets a line. A queued trial of a pool has no bar until
 
 from __future__ import annotations
 
-import re
 import sys
 import time
 from collections.abc import Mapping
@@ -19,23 +18,12 @@ from typing import Any
 
 import ml_collections
 
+from analysis.clihelp import plain
 from srlvic.cli import last_line
 
 # What one torch.compile of an update costs on a 2-core machine (D-UX-2: 60-100 s alone, about
 # 200 s while other work shares the cores; the line after it gives the measured time).
 COMPILE_ESTIMATE_S = 120
-# Requirement and decision IDs stay in the code and the docs; the console shows none (D-UX-3).
-_ID = r"(?:S\d{1,2}|[BD]-[A-Z]+(?:-\d+)?)"
-_ID_PATTERNS = (re.compile(rf"\s*\({_ID}(?:[,/ ]+{_ID})*\)"), re.compile(rf",\s*{_ID}(?=\))"))
-
-
-def plain(text: str) -> str:
-    """`text` without requirement IDs: 'collecting (S21)' -> 'collecting'."""
-    for pattern in _ID_PATTERNS:
-        text = pattern.sub("", text)
-    return text
-
-
 def format_duration(seconds: float) -> str:
     """Rounded for people: '42 s', '3 min 05 s', '2 h 07 min'."""
     s = int(round(float(seconds)))

@@ -1,22 +1,32 @@
-"""A study as one declarative command: experiments x seeds (x a grid), run, then reported (S36).
+"""Run a study: experiments x seeds (x a grid), then its report, in one command.
 
-    python -m srlvic.study --study=experiments/studies/quick.py[:smoke] --workdir=DIR
-        [--set=task.reward=progress ...] [--launcher=local|submitit_local|slurm] [--workers=N]
+    python -m srlvic.study --study=experiments/studies/quick.py --workdir=runs/quick
+    python -m srlvic.study --study=experiments/studies/quick.py:smoke --workdir=runs/smoke
+    python -m srlvic.study --study=experiments/studies/quick.py --workdir=runs/quick-p \\
+        --set=task.reward=progress
 
-A study file (`experiments/studies/*.py`) defines `get_study(variant) -> dict` with
-- `name`; `experiments`: experiment file stems under experiments/, or entries
-  `{"experiment": stem, "suffix": s, "overrides": {...}}` (a cohort of its own: trial name
-  `<stem>-<variant>-<s>`, its overrides applied over the shared ones); `variant`: their protocol
-  variant; `seeds`: '0-2' or '0,1,2';
-- `overrides`: dotted config paths -> values shared by every trial (`--set=path=value` adds more
-  and wins);
-- `grid`: dotted path -> values; every grid point is a trial name of its own,
-  `<stem>-<variant>-<leaf><value>[...]` (e.g. srl_vic-quick-eps_risk0.6).
-Every trial is resolved and validated before any work (a bad value: one line, exit 2). Finished
-trials are skipped, interrupted ones resume (the launcher's rules), the rest run in a local pool
-(one per core by default) or as submitit jobs; each distinct offline dataset is collected once
-first. Then the report is built into DIR/report/ and a one-screen summary is printed.
+--study=FILE[:VARIANT] names a study file (experiments/studies/quick.py, paper.py,
+generalisation.py) and, after the colon, one of the variants that file defines (quick.py: quick,
+its default, 4 experiments x 3 seeds on the quick protocol; smoke, the 4 experiments at smoke
+scale, seed 0, a few minutes).
+  example: --study=experiments/studies/quick.py:smoke
+
+--set=<path>=<value> overrides a config value in every trial of the study (repeatable; it wins
+over the study file's overrides); the paths are those of --config.<path>=<value> in
+srlvic.launch (experiments/base.py lists them all).
+  example: --set=task.reward=progress
+
+Every trial is validated before any work (a bad value: one line, exit 2). Finished trials are
+skipped, interrupted ones resume, the rest run in a local pool (one per core): one progress line
+per running trial, the queued ones listed once. Then the report is built into WORKDIR/report/
+and a one-screen summary is printed.
 """
+# For developers (S36): a study file defines get_study(variant) -> dict with `name`;
+# `experiments`: stems under experiments/, or entries {"experiment": stem, "suffix": s,
+# "overrides": {...}} (a cohort: trial name <stem>-<variant>-<s>, its overrides over the shared
+# ones); `variant`; `seeds` ('0-2' or '0,1,2'); `overrides` (dotted path -> value, shared);
+# `grid` (dotted path -> values; each point a trial name <stem>-<variant>-<leaf><value>). Each
+# distinct offline dataset is collected once before the pool fans out.
 
 from __future__ import annotations
 
@@ -42,7 +52,11 @@ EXPERIMENTS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(_
 
 def _load_module(path: str, what: str):
     if not os.path.isfile(path):
-        raise cli.LaunchError(f"{what}: {path} is not a file")
+        from analysis.clihelp import existing_files, missing_file
+
+        raise cli.LaunchError(missing_file(what, path, "study files", existing_files(
+            "experiments/studies/*.py", cli.REPO)) if what == "--study" else
+            f"{what}: {path} is not a file")
     spec = importlib.util.spec_from_file_location(
         f"_srlvic_{what}_{os.path.basename(path)[:-3]}", path)
     module = importlib.util.module_from_spec(spec)
@@ -107,14 +121,16 @@ def _coerce(current: Any, value: Any, path: str) -> Any:
 
 
 def set_path(config: ml_collections.ConfigDict, path: str, value: Any) -> None:
+    from analysis.clihelp import nearest
+
     node, parts = config, path.split(".")
     for part in parts[:-1]:
         if part not in node or not isinstance(node[part], ml_collections.ConfigDict):
-            raise cli.LaunchError(f"{path}: no such config field")
+            raise cli.LaunchError(f"{path}: no such config field{nearest(part, node.keys())}")
         node = node[part]
     leaf = parts[-1]
     if leaf not in node or isinstance(node[leaf], ml_collections.ConfigDict):
-        raise cli.LaunchError(f"{path}: no such config field")
+        raise cli.LaunchError(f"{path}: no such config field{nearest(leaf, node.keys())}")
     with config.unlocked():
         node[leaf] = _coerce(node[leaf], value, path)
 

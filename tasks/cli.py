@@ -28,10 +28,18 @@ def fail(message: str) -> None:
     sys.exit(2)
 
 
+HELP_FLAGS = ("--help", "-help", "-h", "-?", "--helpshort", "--helpfull", "--helpxml")
+
+
 def flags_parser(argv):
-    """absl flags parser that turns every parsing error into one line and exit status 2."""
+    """absl flags parser that turns every parsing error into one line and exit status 2; asked
+    for, help is a success (absl's help flags exit 1; here 0)."""
     try:
         return flags.FLAGS(argv)
+    except SystemExit as e:
+        if e.code == 1 and any(arg in HELP_FLAGS for arg in argv[1:]):
+            sys.exit(0)
+        raise
     except Exception as err:  # absl and ml_collections raise several types
         fail(str(err).splitlines()[0] if str(err) else type(err).__name__)
 
