@@ -267,16 +267,16 @@ def test_second_launcher_refused_killed_one_taken_over_and_resumed(tmp_path, poo
     assert not (trial / "LOCK").exists()
     a_lines, c_lines = _lines(a_err), _lines(c.stderr)
     assert not [ln for ln in a_lines + c_lines if ABSL_LINE.match(ln)]  # no library INFO lines
-    for words in ["offline stage: loading the cached dataset", "pre-training Q_risk",
-                  "offline stage done: 2000 transitions"]:
+    for words in ["offline data: loading the cached dataset", "pre-training the safety critic",
+                  "offline stage done in", "2000 moves"]:
         assert any(words in ln for ln in a_lines), words
     assert sum("took over the stale lock" in ln and f"pid {a.pid}" in ln for ln in c_lines) == 1
     for words in ["training resumes at episode", "final test: 2 deterministic episodes",
-                  "safety-critic probe: 5 actions"]:
+                  "safety-critic probe: 5 single actions"]:
         assert any(words in ln for ln in c_lines), words
     last = c_lines[-1]
     assert last.startswith(f"[srl_vic-smoke] seed 0: done in {trial}; 3 episodes, "), last
-    assert re.search(r"final test \d/2 successes, \d violations; wall \d+ (s|min)", last), last
+    assert re.search(r"final test \d/2 successes, \d violations; time \d+ (s|min)", last), last
     reference = pool_batch / "srl_vic-smoke" / "seed_0"
     for name in ("episodes.csv", "evals.csv", "evaluation.csv"):
         assert _without_wall_time(_rows(trial / name)) == _without_wall_time(

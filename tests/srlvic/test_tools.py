@@ -141,8 +141,17 @@ def test_probe_csv_columns_and_determinism(trial):
         assert float(r["dp_norm"]) <= config.task.dp_max + 1e-9
         assert float(r["k_norm"]) == pytest.approx(np.hypot(float(r["kx"]), float(r["ky"])))
         assert 0.0 <= float(r["force_norm"]) and r["violation"] in ("0", "1")
-    # probe.csv is the launcher's record: replaced only when asked to.
-    line = _one_error_line(_tool("srlvic.probe", f"--run={trial}"))
+    # probe.csv is the launcher's record: the probe command shows it, replaces it only when
+    # asked to, and writes a new probe to --out (D-UX-5).
+    shown = _tool("srlvic.probe", f"--run={trial}")
+    assert shown.returncode == 0, shown.stderr[-3000:]
+    assert "the trial's own probe" in shown.stderr and f"{len(rows)} probe actions" in shown.stderr
+    assert (trial / "probe.csv").read_text() == written
+    new = _tool("srlvic.probe", f"--run={trial}", "--out=probe_again.csv")
+    assert new.returncode == 0, new.stderr[-3000:]
+    assert (trial / "probe_again.csv").read_text() == written  # same seed -> same probe
+    (trial / "probe_again.csv").unlink()
+    line = _one_error_line(_tool("srlvic.probe", f"--run={trial}", "--out=probe.csv"))
     assert "probe.csv exists already" in line and (trial / "probe.csv").read_text() == written
     result = _tool("srlvic.probe", f"--run={trial}", "--overwrite")
     assert result.returncode == 0, result.stderr[-3000:]
