@@ -7,7 +7,8 @@ Std_RL-VIC; Recovery RL with `task.constant_stiffness` 300 or 1000 is SRL-K300 o
 with variable stiffness (0) SRL-VIC. Per role and seed the study table holds cumulative successes S
 and violations V over training, the ratio (S + 1) / (V + 1), the first success episode, the
 success rate over the last `last` training episodes, the recovery share of executed actions, the
-training hours (S32) and the 100-episode final test (S29). Then each finding gets a verdict:
+the trial time in hours (offline stage + training + final test, S32) and the 100-episode final
+test (S29). Then each finding gets a verdict:
 
 - F1: SRL-VIC has the best mean ratio of the four, and successes in every seed.
 - F2: Std_RL-VIC has the second-best mean ratio, with successes.
@@ -37,6 +38,7 @@ from absl import app, flags
 from analysis.clihelp import help_exits_zero
 from analysis.ladder import ladder_table
 from analysis.load import Runs, config_value, load_runs
+from analysis.trialtime import trial_time
 
 ROLES = ("SRL-VIC", "Std_RL-VIC", "SRL-K300", "SRL-K1000")
 TEST_SUCCESSES, TEST_VIOLATIONS = 95, 1  # F5 (per 100 test episodes)
@@ -73,14 +75,14 @@ def study_table(runs: Runs, last: int = 50) -> pd.DataFrame:
         return table
     info = {}
     for trial in runs.trials:
-        hours = (trial.done or {}).get("train_wall_time_s")
+        hours = trial_time(trial.done or {})["total"]  # D-UX-4: the one trial time
         info[(trial.group, trial.experiment, trial.seed)] = (
             role(trial.config), None if hours is None else float(hours) / 3600.0)
     keys = list(zip(table["scenario"], table["experiment"], table["seed"], strict=True))
     table.insert(0, "role", [info.get(k, (None, None))[0] for k in keys])
     table.insert(0, "cohort", [cohort(g, e) for g, e, _ in keys])
     table["ratio"] = (table["successes"] + 1) / (table["violations"] + 1)
-    table["train_hours"] = [info.get(k, (None, None))[1] for k in keys]
+    table["hours"] = [info.get(k, (None, None))[1] for k in keys]
     return table.rename(columns={"scenario": "group"})
 
 
@@ -222,7 +224,7 @@ def findings_markdown(table: pd.DataFrame, verdicts: dict[str, list[dict[str, An
                       last: int) -> str:
     cols = ["cohort", "role", "experiment", "seed", "episodes", "env_steps", "successes",
             "violations", "ratio", "first_success", f"success_last{last}", "recovery_share",
-            "train_hours", "test_successes", "test_violations"]
+            "hours", "test_successes", "test_violations"]
     md = ["## Study table", "", _md_table(table.sort_values(["cohort", "role", "seed"])[cols]),
           ""]
     for name, found in verdicts.items():

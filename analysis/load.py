@@ -35,6 +35,7 @@ from typing import Any
 import pandas as pd
 
 from analysis import confighash
+from analysis.trialtime import trial_time
 
 ID_COLUMNS = ["label", "experiment", "group", "seed"]
 EPISODE_COLUMNS = [
@@ -250,7 +251,7 @@ def _config_row(trial: Trial, label: str, episodes: pd.DataFrame) -> dict[str, A
     # episodes.csv holds each episode's own wall time (S27), so an unfinished run's is their sum.
     summed_wall = float(episodes["wall_time_s"].sum()) if "wall_time_s" in episodes and len(
         episodes) else float("nan")
-    done_wall = (trial.done or {}).get("wall_time_s")
+    parts = trial_time(trial.done or {})
     return {
         "label": label, "experiment": trial.experiment, "group": trial.group, "seed": trial.seed,
         "path": str(trial.path),
@@ -265,8 +266,11 @@ def _config_row(trial: Trial, label: str, episodes: pd.DataFrame) -> dict[str, A
         "hidden": config_value(cfg, "agent.hidden"),
         "episodes_recorded": int(len(episodes)),
         "done": trial.done is not None,
-        # S32: the DONE summary's wall time, else the sum of the episode rows' wall times.
-        "wall_time_s": float(done_wall) if done_wall is not None else summed_wall,
+        # S32, D-UX-4: the trial's time (analysis.trialtime) from DONE, else the sum of the
+        # episode rows' wall times; its parts where DONE records them.
+        "wall_time_s": parts["total"] if parts["total"] is not None else summed_wall,
+        "offline_s": parts["offline"], "training_s": parts["training"],
+        "final_test_s": parts["final_test"],
     }
 
 

@@ -157,19 +157,25 @@ def last_eval_table(evals: pd.DataFrame) -> pd.DataFrame:
 
 
 def training_time_table(configs: pd.DataFrame) -> pd.DataFrame:
-    """Wall time per run in hours (S32): mean and std (ddof=1; NaN for one seed) over seeds.
-
-    A run's wall time is the DONE summary's `wall_time_s`, else the sum of its episode rows'
-    per-episode wall times
-    (already resolved per trial by `analysis.load`); `n_done` counts finished seeds.
+    """The trial's time in hours (S32, D-UX-4: offline stage + training + final test,
+    `analysis.trialtime`): mean and std (ddof=1; NaN for one seed) over seeds, and the mean of
+    each part where DONE records it; `n_done` counts finished seeds. A trial without DONE counts
+    the sum of its episode rows' wall times (already resolved per trial by `analysis.load`).
     """
-    cols = ["label", "n_seeds", "n_done", "hours_mean", "hours_std"]
+    cols = ["label", "n_seeds", "n_done", "hours_mean", "hours_std", "offline_h", "training_h",
+            "final_test_h"]
     if configs.empty:
         return pd.DataFrame(columns=cols)
     df = configs.assign(hours=configs["wall_time_s"] / 3600.0)
+    for part in ("offline", "training", "final_test"):
+        column = f"{part}_s"
+        df[f"{part}_h"] = (pd.to_numeric(df[column], errors="coerce") / 3600.0
+                           if column in df else float("nan"))
     out = df.groupby("label").agg(
         n_seeds=("seed", "nunique"), n_done=("done", "sum"),
-        hours_mean=("hours", "mean"), hours_std=("hours", lambda h: h.std(ddof=1)))
+        hours_mean=("hours", "mean"), hours_std=("hours", lambda h: h.std(ddof=1)),
+        offline_h=("offline_h", "mean"), training_h=("training_h", "mean"),
+        final_test_h=("final_test_h", "mean"))
     out["n_done"] = out["n_done"].astype(int)
     return out.reset_index()[cols]
 

@@ -174,9 +174,10 @@ def _tables_section(runs: Runs) -> list[str]:
                   "above reads only the trainer's evaluation.csv.\n\n")
         md.append(markdown_table(metrics.final_test_table(
             runs.evaluation_layouts, by=("label", "layout", "episodes_per_seed"))))
-    md.append("## Training time (S32)\n")
-    md.append("Hours per run (DONE summary, else the sum of its episode rows); "
-              "std over seeds (ddof=1).\n\n")
+    md.append("## Trial time (S32)\n")
+    md.append("Hours per trial: offline stage + training + final test, the time the console's "
+              "summary line gives (DONE's `time_s`; records made before it have no offline part, "
+              "and a trial without DONE counts its episode rows); std over seeds (ddof=1).\n\n")
     md.append(markdown_table(metrics.training_time_table(runs.configs)))
     return md
 

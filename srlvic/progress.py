@@ -19,6 +19,7 @@ from typing import Any
 import ml_collections
 
 from analysis.clihelp import plain
+from analysis.trialtime import trial_time
 from srlvic.cli import last_line
 
 # What one torch.compile of an update costs on a 2-core machine (D-UX-2: 60-100 s alone, about
@@ -34,23 +35,9 @@ def format_duration(seconds: float) -> str:
     return f"{s // 3600} h {s % 3600 // 60:02d} min"
 
 
-def trial_time(done: Mapping[str, Any]) -> dict[str, float | None]:
-    """THE time of a trial (D-UX-4): offline stage + training + final test, summed over every run
-    of it (resumes included), from its DONE summary. Summaries written before `time_s` existed
-    give training + final test (`wall_time_s`) and no offline part."""
-    parts = done.get("time_s")
-    if isinstance(parts, Mapping):
-        return {k: float(parts[k]) for k in ("offline", "training", "final_test", "total")}
-    total = done.get("wall_time_s")
-    training = done.get("train_wall_time_s")
-    return {"offline": None, "training": None if training is None else float(training),
-            "final_test": None if training is None or total is None
-            else float(total) - float(training),
-            "total": None if total is None else float(total)}
-
-
 def time_text(done: Mapping[str, Any]) -> str | None:
-    """'1 h 05 min (offline 4 min 10 s, training 48 min 02 s, final test 12 min 40 s)'."""
+    """The trial's time (analysis.trialtime, D-UX-4) for people: '1 h 05 min (offline 4 min 10 s,
+    training 48 min 02 s, final test 12 min 40 s)'."""
     t = trial_time(done)
     if t["total"] is None:
         return None
@@ -220,7 +207,7 @@ class TrialView:
 
 def summary_line(result: dict[str, Any] | BaseException, path: str) -> str:
     """The last word on one trial: its directory, successes, violations, the final test and the
-    trial's time with its parts (`trial_time`)."""
+    trial's time with its parts (`analysis.trialtime`)."""
     if isinstance(result, BaseException):
         return f"FAILED in {path}: {type(result).__name__}: {plain(last_line(str(result)))}"
     parts = [f"done in {result.get('trial_dir', path)}"]

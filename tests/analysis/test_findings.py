@@ -48,7 +48,8 @@ def _study(tmp_path, k300_at_balls: bool = True, vic_test=(100, 0), nobody: bool
                                                                     90, 0)
             write_trial(tmp_path, f"{stem}-quick", seed, episodes=ep, evaluation=test,
                         steps=_k300_steps(k300_at_balls) if stem == "srl_k300" else None,
-                        config=cfg, done={"train_wall_time_s": 3600.0})
+                        config=cfg, done={"train_wall_time_s": 3000.0,
+                                                       "wall_time_s": 3600.0})
     runs = load_runs(tmp_path)
     table = findings.study_table(runs)
     return table, findings.judge_all(table, findings.episode_ends(runs))
@@ -70,7 +71,7 @@ def test_all_findings_reproduced_when_the_records_show_them(tmp_path):
     table = result[0]
     assert set(table["cohort"]) == {"quick"}
     vic = table[table["role"] == "SRL-VIC"]
-    assert vic["ratio"].tolist() == [13 / 3, 13 / 3] and vic["train_hours"].tolist() == [1.0, 1.0]
+    assert vic["ratio"].tolist() == [13 / 3, 13 / 3] and vic["hours"].tolist() == [1.0, 1.0]
     assert _verdicts(result) == {f: "reproduced" for f in ("F1", "F2", "F3", "F4", "F5")}
 
 

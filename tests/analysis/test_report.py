@@ -42,7 +42,7 @@ def test_report_builds(tmp_path):
     text = report.read_text()
     assert "3 trials, 2 experiments" in text
     assert text.count("### srl_vic-smoke seed 0") == 1
-    for needle in ["srl_vic-smoke", "std_rl_vic-smoke", "Final test", "Training time",
+    for needle in ["srl_vic-smoke", "std_rl_vic-smoke", "Final test", "Trial time",
                    "Latest periodic evaluation",
                    "learning_curves.png", "traj_srl_vic-smoke.png", "Recovery RL quirk",
                    "episodes 1, 2, 4"]:
