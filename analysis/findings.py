@@ -144,63 +144,75 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def judge(table: pd.DataFrame, ends: pd.DataFrame) -> list[dict[str, Any]]:
-    """The verdict of each finding: {'id', 'claim', 'verdict', 'evidence'}."""
-    by = {r: table[table["role"] == r].sort_values("seed") for r in ROLES}
-    missing = [r for r in ROLES if by[r].empty]
+# The roles each finding compares (F5 is about SRL-VIC alone, F4 about K1000 against SRL-VIC).
+NEEDS = {"F1": ROLES, "F2": ROLES, "F3": ROLES, "F4": ("SRL-K1000", "SRL-VIC"),
+         "F5": ("SRL-VIC",)}
+
+
+def _ranked(by: dict[str, pd.DataFrame]) -> tuple[dict[str, tuple], list[str]]:
     mean = {r: (by[r]["ratio"].mean(), by[r]["violations"].mean(), by[r]["successes"].sum())
             for r in ROLES if not by[r].empty}
-    ranked = sorted(mean, key=lambda r: -mean[r][0])
-    out = []
+    return mean, sorted(mean, key=lambda r: -mean[r][0])
 
-    def add(fid: str, claim: str, ok: bool | None, evidence: str) -> None:
-        verdict = "reproduced" if ok else ("not judged" if ok is None else "not reproduced")
-        out.append({"id": fid, "claim": claim or CLAIMS[fid], "verdict": verdict,
-                    "evidence": evidence})
 
-    def ratios() -> str:
-        return "; ".join(f"{r} mean ratio {mean[r][0]:.3g} ({_per_seed(by[r], 'ratio')}), "
-                         f"S {_per_seed(by[r], 'successes')}" for r in ranked)
+def _ratios(by, mean, ranked) -> str:
+    return "; ".join(f"{r} mean ratio {mean[r][0]:.3g} ({_per_seed(by[r], 'ratio')}), "
+                     f"S {_per_seed(by[r], 'successes')}" for r in ranked)
 
-    if missing:
-        for fid in ("F1", "F2", "F3", "F4", "F5"):
-            add(fid, "", None, f"no trials for {', '.join(missing)}")
-        return out
-    v = by["SRL-VIC"]
-    every = bool((v["successes"] > 0).all())
-    add("F1", "",
-        ranked[0] == "SRL-VIC" and every, ratios())
-    add("F2", "",
-        len(ranked) > 1 and ranked[1] == "Std_RL-VIC" and mean["Std_RL-VIC"][2] > 0, ratios())
+
+def _f3(by, mean, ends: pd.DataFrame) -> tuple[bool, str]:
     k3 = by["SRL-K300"]
     fewest = min(mean, key=lambda r: mean[r][1]) == "SRL-K300"
     never = int(k3["successes"].sum()) == 0 and int(k3["test_successes"].fillna(0).sum()) == 0
-    where = ""
+    where, stuck = "", True
     if not ends.empty and (ends["role"] == "SRL-K300").any():
         e = ends[ends["role"] == "SRL-K300"]
         where = (f"; recorded K300 episodes ending at the balls: {int(e['at_balls'].sum())} of "
                  f"{len(e)}, peg progress at the end {e['peg_progress_m'].median():.3f} m "
                  f"(median) vs rearmost ball {e['rear_ball_progress_m'].median():.3f} m")
+        stuck = bool(e["at_balls"].mean() > 0.5)
     others = sum(mean[r][2] for r in ROLES if r != "SRL-K300") > 0
-    stuck = True
-    if not ends.empty and (ends["role"] == "SRL-K300").any():
-        stuck = bool(ends.loc[ends["role"] == "SRL-K300", "at_balls"].mean() > 0.5)
-    add("F3", "",
-        fewest and never and others and stuck,
-        "mean V " + ", ".join(f"{r} {mean[r][1]:.1f}" for r in ROLES)
-        + f"; K300 S {_per_seed(k3, 'successes')}, test S {_per_seed(k3, 'test_successes')}"
-        + where + ("" if others else "; no other experiment succeeds, so being stuck does not "
-                   "set K300 apart"))
-    k1 = by["SRL-K1000"]
-    add("F4", "",
-        mean["SRL-K1000"][2] > 0 and mean["SRL-K1000"][1] > mean["SRL-VIC"][1],
-        f"K1000 S {_per_seed(k1, 'successes')}, V {_per_seed(k1, 'violations')}; "
-        f"SRL-VIC V {_per_seed(v, 'violations')}")
-    ok = (v["test_successes"].fillna(-1) >= TEST_SUCCESSES) & (
-        v["test_violations"].fillna(10**9) <= TEST_VIOLATIONS)
-    add("F5", "", bool(ok.all()),
-        f"met in {int(ok.sum())} of {len(v)} seeds; test S {_per_seed(v, 'test_successes')}, "
-        f"test V {_per_seed(v, 'test_violations')}")
+    return (fewest and never and others and stuck,
+            "mean V " + ", ".join(f"{r} {mean[r][1]:.1f}" for r in ROLES)
+            + f"; K300 S {_per_seed(k3, 'successes')}, test S {_per_seed(k3, 'test_successes')}"
+            + where + ("" if others else "; no other experiment succeeds, so being stuck does "
+                       "not set K300 apart"))
+
+
+def judge(table: pd.DataFrame, ends: pd.DataFrame) -> list[dict[str, Any]]:
+    """The verdict of each finding: {'id', 'claim', 'verdict', 'evidence'}; a finding whose
+    roles (NEEDS) have no trials is 'not judged' and names those roles."""
+    by = {r: table[table["role"] == r].sort_values("seed") for r in ROLES}
+    mean, ranked = _ranked(by)
+    out = []
+
+    def add(fid: str, judged) -> None:
+        missing = [r for r in NEEDS[fid] if by[r].empty]
+        if missing:
+            ok, evidence = None, f"no trials for {', '.join(missing)}"
+        else:
+            ok, evidence = judged()
+        verdict = "reproduced" if ok else ("not judged" if ok is None else "not reproduced")
+        out.append({"id": fid, "claim": CLAIMS[fid], "verdict": verdict, "evidence": evidence})
+
+    def f5() -> tuple[bool, str]:
+        v = by["SRL-VIC"]
+        ok = (v["test_successes"].fillna(-1) >= TEST_SUCCESSES) & (
+            v["test_violations"].fillna(10**9) <= TEST_VIOLATIONS)
+        return bool(ok.all()), (f"met in {int(ok.sum())} of {len(v)} seeds; test S "
+                                f"{_per_seed(v, 'test_successes')}, test V "
+                                f"{_per_seed(v, 'test_violations')}")
+
+    v, k1 = by["SRL-VIC"], by["SRL-K1000"]
+    add("F1", lambda: (ranked[0] == "SRL-VIC" and bool((v["successes"] > 0).all()),
+                       _ratios(by, mean, ranked)))
+    add("F2", lambda: (len(ranked) > 1 and ranked[1] == "Std_RL-VIC"
+                       and mean["Std_RL-VIC"][2] > 0, _ratios(by, mean, ranked)))
+    add("F3", lambda: _f3(by, mean, ends))
+    add("F4", lambda: (mean["SRL-K1000"][2] > 0 and mean["SRL-K1000"][1] > mean["SRL-VIC"][1],
+                       f"K1000 S {_per_seed(k1, 'successes')}, V {_per_seed(k1, 'violations')}; "
+                       f"SRL-VIC V {_per_seed(v, 'violations')}"))
+    add("F5", f5)
     return out
 
 
@@ -229,7 +241,9 @@ def findings_markdown(table: pd.DataFrame, verdicts: dict[str, list[dict[str, An
           ""]
     for name, found in verdicts.items():
         md += [f"## Findings: {name}", ""]
-        md += [f"- **{f['id']}: {f['verdict']}.** {f['claim']}. {f['evidence']}." for f in found]
+        # D-UX-7: the paper's claim, what was measured here, then the verdict on it.
+        md += [f"- **{f['id']}.** Claim (paper): {f['claim']}; here: {f['evidence']}; "
+               f"**{f['verdict']}**." for f in found]
         md.append("")
     return "\n".join(md)
 

@@ -75,6 +75,17 @@ def test_all_findings_reproduced_when_the_records_show_them(tmp_path):
     assert _verdicts(result) == {f: "reproduced" for f in ("F1", "F2", "F3", "F4", "F5")}
 
 
+def test_a_finding_is_judged_when_its_own_roles_have_trials(tmp_path):
+    """F5 concerns SRL-VIC alone: judged without the other experiments; F1 needs all four."""
+    table, _ = _study(tmp_path)
+    only_vic = table[table["role"] == "SRL-VIC"]
+    got = {f["id"]: f for f in findings.judge(only_vic, pd.DataFrame())}
+    assert got["F5"]["verdict"] == "reproduced"
+    assert got["F1"]["verdict"] == "not judged"
+    assert got["F1"]["evidence"] == "no trials for Std_RL-VIC, SRL-K300, SRL-K1000"
+    assert "SRL-VIC" not in got["F4"]["evidence"]  # only the missing role is named
+
+
 def test_no_successes_means_no_ratio_finding(tmp_path):
     got = _verdicts(_study(tmp_path, nobody=True))
     assert got["F1"] == got["F2"] == got["F4"] == "not reproduced"
@@ -108,7 +119,9 @@ def test_cli_markdown_and_bad_runs(tmp_path):
            f"--out={out}"]
     subprocess.run(cmd, check=True, capture_output=True)
     text = out.read_text()
-    assert "**F1: reproduced.**" in text and "| SRL-K300 |" in text
+    assert "- **F1.** Claim (paper): SRL-VIC has the best (S+1)/(V+1)" in text
+    assert "; here: SRL-VIC mean ratio" in text and "; **reproduced**." in text
+    assert "| SRL-K300 |" in text
     again = subprocess.run(cmd, capture_output=True, text=True)
     assert again.returncode == 2 and "exists" in again.stderr
     empty = subprocess.run([sys.executable, "-m", "analysis.findings",
