@@ -23,6 +23,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import seaborn as sns  # noqa: E402
 from matplotlib.patches import Circle, Ellipse, Rectangle  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 from matplotlib.transforms import Affine2D  # noqa: E402
 
 from analysis.load import maze_walls  # noqa: E402
@@ -41,6 +42,14 @@ LINESTYLES = ["-", "--", ":", "-."]  # one per group (study / results sub-folder
 CURVE_TITLES = {"ratio": "(successes + 1) / (violations + 1), log scale",
                 "reward": "episode reward",
                 "cum_successes": "cumulative successes", "cum_violations": "cumulative violations"}
+CURVE_YLABELS = {"ratio": "(S + 1) / (V + 1)", "reward": "reward per episode",
+                 "cum_successes": "successes (count)", "cum_violations": "violations (count)"}
+COUNT_METRICS = ("cum_successes", "cum_violations")
+# D-FIG-5: with this many seeds or fewer each seed's own line is drawn (thin) under the mean, and
+# no SE band (two or three seeds give no useful one); the reward is drawn as a trailing mean
+# over REWARD_SMOOTH episodes (the raw per-episode reward of one seed is noise at a glance).
+SMALL_N = 3
+REWARD_SMOOTH = 10
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,24 +126,58 @@ def _legend_below(fig: plt.Figure, axes, ncol: int = 4, spare: plt.Axes | None =
         spare.axis("off")
         spare.legend(list(seen.values()), list(seen), loc="center", frameon=False, fontsize=8)
         return
-    fig.legend(list(seen.values()), list(seen), loc="lower center", frameon=False,
-               ncol=min(ncol, len(seen)), bbox_to_anchor=(0.5, -0.02), fontsize=8)
+    # Hung from the bottom edge of the panels: the saved figure (bbox "tight") ends right under
+    # it, so no empty band is left whatever its number of rows (D-FIG-5).
+    fig.legend(list(seen.values()), list(seen), loc="upper center", frameon=False,
+               ncol=min(ncol, len(seen)), bbox_to_anchor=(0.5, 0.0), fontsize=8,
+               handlelength=2.5, columnspacing=1.2)
 
 
 def learning_curves(curves: pd.DataFrame, looks: dict[str, Style], path: str | Path,
                     reward_of: dict[str, str] | None = None,
-                    reward_desc: str = "episode return") -> Path:
+                    reward_desc: str = "episode return", seeds: pd.DataFrame | None = None,
+                    reward_smooth: int = REWARD_SMOOTH) -> Path:
     """`learning_curves_figure` written to `path`."""
-    return _save(learning_curves_figure(curves, looks, reward_of, reward_desc), path)
+    return _save(learning_curves_figure(curves, looks, reward_of, reward_desc, seeds,
+                                        reward_smooth), path)
+
+
+def _smooth(values: pd.Series, metric: str, window: int) -> pd.Series:
+    if metric != "reward" or window <= 1:
+        return values
+    return values.rolling(window, min_periods=1).mean()
+
+
+def _draw_curve(ax: plt.Axes, metric: str, df: pd.DataFrame, seeds: pd.DataFrame | None,
+                look: Style, label: str, smooth: int) -> None:
+    """One label's curve: the mean, and either each seed's line (n <= SMALL_N) or the SE band."""
+    df = df.sort_values("episode")
+    n = int(df["n_seeds"].max()) if len(df) else 0
+    own = None if seeds is None or metric not in seeds else seeds[seeds["label"] == label]
+    if own is not None and 1 < n <= SMALL_N:
+        for _, e in own.sort_values("episode").groupby("seed"):
+            ax.plot(e["episode"], _smooth(e[metric], metric, smooth), color=look.colour,
+                    ls=look.linestyle, lw=0.6, alpha=0.45)
+    elif n > SMALL_N:
+        lo, hi = df["mean"] - df["se"], df["mean"] + df["se"]
+        if metric == "ratio":  # the ratio is > 0; keep the band on the log axis
+            lo = lo.clip(lower=float(df["mean"].min()) / 2)
+        ax.fill_between(df["episode"], _smooth(lo, metric, smooth), _smooth(hi, metric, smooth),
+                        color=look.colour, alpha=0.2, lw=0)
+    ax.plot(df["episode"], _smooth(df["mean"], metric, smooth), color=look.colour,
+            ls=look.linestyle, lw=1.5, label=f"{label} (n={n})")
 
 
 def learning_curves_figure(curves: pd.DataFrame, looks: dict[str, Style],
                            reward_of: dict[str, str] | None = None,
-                           reward_desc: str = "episode return") -> plt.Figure:
+                           reward_desc: str = "episode return",
+                           seeds: pd.DataFrame | None = None,
+                           reward_smooth: int = REWARD_SMOOTH) -> plt.Figure:
     """Paper Fig. 7: ratio (log axis), cumulative successes and violations, and the reward with
     one panel per reward variant (`reward_of`: label -> task.reward; the variants' scales differ
-    by 100x, so they never share an axis). Mean line, SE band; colour = experiment, line style =
-    group."""
+    by 100x, so they never share an axis). Mean line; SE band, or each seed's own line when
+    `seeds` (per seed and episode, the metrics as columns) is given and n <= SMALL_N; the reward
+    as a trailing mean over `reward_smooth` episodes. Colour = experiment, line style = group."""
     sns.set_theme(style="whitegrid", context="paper")
     labels = sorted(curves["label"].unique())
     reward_of = reward_of or {}
@@ -142,33 +185,30 @@ def learning_curves_figure(curves: pd.DataFrame, looks: dict[str, Style],
     panels = _curve_panels(reward_of)
     ncols = 2 if len(panels) == 4 else 3
     nrows = math.ceil(len(panels) / ncols)
-    fig, axes = plt.subplots(nrows, ncols, figsize=(5 * ncols, 3.5 * nrows), squeeze=False)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(5 * ncols, 3.4 * nrows), squeeze=False)
     for ax in axes.flat[len(panels):]:
         ax.set_visible(False)
     for ax, (metric, variant) in zip(axes.flat, panels, strict=False):
         data = curves[curves["metric"] == metric]
         for label, df in data.groupby("label"):
-            if variant is not None and reward_of[label] != variant:
-                continue
-            df = df.sort_values("episode")
-            look = looks[label]
-            n = int(df["n_seeds"].max()) if len(df) else 0
-            lo, hi = df["mean"] - df["se"], df["mean"] + df["se"]
-            if metric == "ratio":  # the ratio is > 0; keep the band on the log axis
-                lo = lo.clip(lower=float(df["mean"].min()) / 2)
-            ax.plot(df["episode"], df["mean"], color=look.colour, ls=look.linestyle, lw=1.4,
-                    label=f"{label} (n={n})")
-            ax.fill_between(df["episode"], lo, hi, color=look.colour, alpha=0.2, lw=0)
+            if variant is None or reward_of[label] == variant:
+                _draw_curve(ax, metric, df, seeds, looks[label], label, reward_smooth)
         title = CURVE_TITLES[metric]
         if variant is not None:
-            title = f"{title}, task.reward={variant}\n({reward_desc})"
+            smoothed = f", {reward_smooth}-episode mean" if reward_smooth > 1 else ""
+            title = f"{title}, task.reward={variant}\n({reward_desc}{smoothed})"
         ax.set_title(title, fontsize=9)
-        ax.set_xlabel("episode")
+        ax.set_xlabel("training episode")
+        ax.set_ylabel(CURVE_YLABELS[metric])
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
+        if metric in COUNT_METRICS:
+            ax.yaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
+            ax.set_ylim(bottom=0)
         if metric == "ratio":
             ax.set_yscale("log")
     spare = axes.flat[len(panels)] if len(panels) < axes.size else None
     _legend_below(fig, axes.flat, spare=spare)
-    fig.tight_layout(rect=(0, 0 if spare is not None else 0.06, 1, 1))
+    fig.tight_layout()
     return fig
 
 
@@ -179,17 +219,25 @@ def safety_critic(probe: pd.DataFrame, path: str | Path, title: str = "") -> Pat
     df["outcome"] = np.where(df["violation"] > 0, "violation", "safe")
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.8))
     hue_order = ["safe", "violation"]
-    for ax, col, xlabel in [(axes[0], "k_norm", "|K| (N/m)"), (axes[1], "dp_norm", "|dP| (m)")]:
+    for ax, col, xlabel, what in [(axes[0], "k_norm", "|K| (N/m)", "stiffness"),
+                                  (axes[1], "dp_norm", "|dP| (m)", "move size")]:
         sns.scatterplot(data=df, x=col, y="risk", hue="outcome", hue_order=hue_order, s=14,
                         ax=ax, palette={"safe": OKABE_ITO["blue"],
                                         "violation": OKABE_ITO["vermillion"]})
+        ax.set_title(f"predicted risk against the action's {what}", fontsize=9)
         ax.set_xlabel(xlabel)
-        ax.set_ylabel("risk Q_risk")
+        ax.set_ylabel("risk Q_risk(s, a)")
+        ax.set_ylim(-0.03, 1.03)
+        ax.legend(title="what the action did", loc="best", frameon=False, fontsize=7,
+                  title_fontsize=7)
     ax = axes[2]
-    ax.plot(df["probe"], df["risk"], lw=1.0, color=OKABE_ITO["blue"], label="risk")
+    ax.plot(df["probe"], df["risk"], lw=1.0, color=OKABE_ITO["blue"], label="risk Q_risk")
     ax.plot(df["probe"], df["force_norm"] / 100.0, lw=1.0, color=OKABE_ITO["orange"],
             label="|F| / 100 (N)")
+    ax.set_title("risk and the contact force it predicts, per probe action", fontsize=9)
     ax.set_xlabel("probe action")
+    ax.set_ylabel("risk; |F| / 100 N")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.legend(loc="upper right", frameon=False)
     if title:
         fig.suptitle(title)
@@ -325,22 +373,3 @@ def trajectories_figure(steps: pd.DataFrame, maze: dict[str, Any] | None, episod
         fig.suptitle(title)
     fig.tight_layout(rect=(0, 0.1, 1, 1))
     return fig
-
-
-def profiles(steps: pd.DataFrame, episodes: list[int], path: str | Path, title: str = "") -> Path:
-    """Paper Fig. 11 (S31): force Fy, move dPx and stiffness Ky against the y-position."""
-    sns.set_theme(style="whitegrid", context="paper")
-    df = steps[steps["episode"].isin(episodes)].sort_values(["episode", "step"])
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), sharex=True)
-    colours = dict(zip(episodes, sns.color_palette("viridis", len(episodes)), strict=True))
-    for ax, col, ylabel in [(axes[0], "fy", "Fy (N)"), (axes[1], "dpx", "dPx (m)"),
-                            (axes[2], "ky_star", "Ky* (N/m)")]:
-        for episode, e in df.groupby("episode"):
-            ax.plot(e["py"], e[col], lw=1.0, color=colours[episode], label=f"episode {episode}")
-        ax.set_xlabel("y position (m)")
-        ax.set_ylabel(ylabel)
-    axes[0].legend(loc="best", fontsize=7, frameon=False)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    return _save(fig, path)

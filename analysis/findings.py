@@ -37,7 +37,7 @@ from absl import app, flags
 
 from analysis.clihelp import help_exits_zero
 from analysis.ladder import ladder_table
-from analysis.load import Runs, config_value, load_runs
+from analysis.load import Runs, config_value, load_runs, progress_along
 from analysis.trialtime import trial_time
 
 ROLES = ("SRL-VIC", "Std_RL-VIC", "SRL-K300", "SRL-K1000")
@@ -86,20 +86,6 @@ def study_table(runs: Runs, last: int = 50) -> pd.DataFrame:
     return table.rename(columns={"scenario": "group"})
 
 
-def _progress(centreline: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """Arc length of the closest centreline point for each row of xy (n, 2)."""
-    a, b = centreline[:-1], centreline[1:]
-    seg = b - a
-    length = np.linalg.norm(seg, axis=1)
-    direction = seg / length[:, None]
-    cum = np.concatenate([[0.0], np.cumsum(length)])
-    rel = xy[:, None, :] - a[None, :, :]
-    t = np.clip(np.einsum("nkj,kj->nk", rel, direction), 0.0, length)
-    closest = a[None] + t[..., None] * direction[None]
-    k = np.argmin(((closest - xy[:, None, :]) ** 2).sum(-1), axis=1)
-    return cum[k] + t[np.arange(len(xy)), k]
-
-
 def episode_ends(runs: Runs) -> pd.DataFrame:
     """Where each recorded episode (steps.csv) ends: peg progress, the rearmost ball's progress
     and whether the peg touches a ball (within CONTACT_MARGIN of its surface)."""
@@ -125,8 +111,8 @@ def episode_ends(runs: Runs) -> pd.DataFrame:
                 "cohort": cohort(key[0], key[1]),
                 "role": role(trial.config), "group": key[0], "experiment": key[1],
                 "seed": int(key[2]), "episode": int(r["episode"]), "steps": int(r["step"]),
-                "peg_progress_m": float(_progress(line, peg)[0]),
-                "rear_ball_progress_m": float(_progress(line, bxy).min()),
+                "peg_progress_m": float(progress_along(line, peg)[0]),
+                "rear_ball_progress_m": float(progress_along(line, bxy).min()),
                 "at_balls": bool(np.linalg.norm(bxy - peg, axis=1).min() < reach),
             })
     return pd.DataFrame(rows)

@@ -32,6 +32,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from analysis import confighash
@@ -221,6 +222,20 @@ def _commit(meta: dict[str, Any]) -> str | None:
     if isinstance(git, dict):
         return git.get("commit")
     return meta.get("git_commit")
+
+
+def progress_along(centreline: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Arc length (m) of the closest centreline point for each row of xy (n, 2)."""
+    a, b = centreline[:-1], centreline[1:]
+    seg = b - a
+    length = np.linalg.norm(seg, axis=1)
+    direction = seg / length[:, None]
+    cum = np.concatenate([[0.0], np.cumsum(length)])
+    rel = xy[:, None, :] - a[None, :, :]
+    t = np.clip(np.einsum("nkj,kj->nk", rel, direction), 0.0, length)
+    closest = a[None] + t[..., None] * direction[None]
+    k = np.argmin(((closest - xy[:, None, :]) ** 2).sum(-1), axis=1)
+    return cum[k] + t[np.arange(len(xy)), k]
 
 
 def maze_walls(maze: dict[str, Any]) -> list[tuple[float, float, float, float, float]]:

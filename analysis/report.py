@@ -31,6 +31,7 @@ from absl import app, flags
 from analysis import figures, findings, generalisation, metrics
 from analysis.clihelp import help_exits_zero
 from analysis.load import Runs, config_value, load_runs
+from analysis.profiles import profiles
 from analysis.writable import check_writable_dir
 
 FLAGS = flags.FLAGS
@@ -146,10 +147,15 @@ def _curves_section(runs: Runs, out: Path, looks: dict[str, figures.Style], rewa
     curves = metrics.learning_curves(runs.episodes, window=reward_window,
                                      reward_quirk=reward_quirk)
     reward_of = {label: _distinct(df["reward"]) for label, df in runs.configs.groupby("label")}
+    seeds = metrics.reward_per_episode(runs.episodes, window=reward_window,
+                                       reward_quirk=reward_quirk)
     figures.learning_curves(curves, looks, out / MAIN_FIGURE, reward_of=reward_of,
-                            reward_desc=reward_desc)
+                            reward_desc=reward_desc, seeds=seeds,
+                            reward_smooth=figures.REWARD_SMOOTH if reward_window <= 1 else 1)
     md.append(f"![learning curves]({MAIN_FIGURE})\n\nColour = experiment, line style = group; "
-              "the ratio is on a log axis; each reward variant (task.reward) has its own panel.\n")
+              "the ratio is on a log axis; each reward variant (task.reward) has its own panel; "
+              f"with {figures.SMALL_N} seeds or fewer each seed's line is drawn thin under the "
+              "mean, with more an SE band.\n")
     last = curves.sort_values("episode").groupby(["label", "metric"]).tail(1)
     final = last.pivot(index="label", columns="metric", values="mean").reset_index()
     final.insert(1, "episodes", last.groupby("label")["episode"].max().to_numpy())
@@ -223,7 +229,8 @@ def _trajectory_section(runs: Runs, out: Path, labels: list[str], episodes_for_t
                                  every_k=traj_every, title=title, ends=ends,
                                  ball_radius=float(config_value(trial.config, "task.ball_radius",
                                                                 0.02)))
-            figures.profiles(steps, episodes, out / prof, title=title)
+            profiles(steps, episodes, out / prof, title=title,
+                     maze=runs.mazes.get(trial.path))
             md.append(f"\n### {title}, episodes {', '.join(map(str, episodes))}\n\n"
                       f"![trajectories {label}]({traj})\n\n![profiles {label}]({prof})\n")
             break
