@@ -17,9 +17,13 @@ at the walls' top height:
   green (0 N) through yellow to red at task.force_threshold (red beyond it);
 - text: the step counter, |F| against the threshold, the risk of the task action against
   eps_risk and whether the recovery policy acted (Recovery RL trials), the episode's end.
-The top view looks straight down (image right = +x, up = +y, as the trajectory figures) with the
-arm drawn see-through, since it hangs above the peg, and without shadows (no depth cue from
-above, and a third of the cost of a frame in software OpenGL).
+- the maze's entrance (a green bar across the channel) and goal (a gold ring), labelled.
+The top view looks straight down (image right = +x, up = +y, as the trajectory figures) without
+the arm, which hangs above the peg and would hide the maze (D-VID-5): the peg is drawn with a
+white ring around it instead. Its frame is cropped to the maze: inside the --width x --height
+bound it takes the maze's own aspect, with the text in a band above it and the key below, so no
+part of the picture is empty floor or background. No shadows (no depth cue from above, and a
+third of the cost of a frame in software OpenGL).
 """
 
 from __future__ import annotations
@@ -36,7 +40,10 @@ import numpy as np
 BACKENDS = ("egl", "osmesa")
 CAMERAS = ("top", "perspective")
 FORCE_SCALE = 0.002  # m of arrow per N: the 25 N threshold is a 5 cm arrow
-ARM_ALPHA_TOP = 0.15  # the arm is above the peg in the top view: drawn see-through
+ARM_GROUP = 1  # the Panda's visual capsules (tasks/panda.py): left out of the top view
+BOX_MARGIN = 0.03  # m of floor shown around the maze's walls, entrance and goal (top view)
+# The longest text line a frame shows (its width sets the narrowest frame of the top view).
+LONGEST_LINE = "step 150/150  |F| 25.0 N (limit 25 N)"
 KEY = "ellipse: stiffness K*   black arrow: target dP   coloured arrow: force"  # bottom line
 _PROBE = (
     "import mujoco\n"
@@ -127,29 +134,38 @@ class FrameRenderer:
         self.eps_risk = float(config.agent.eps_risk)
         self.recovery = config.agent.algorithm == "recovery_rl"
         self.width_m = float(config.task.channel_width)
+        self.peg_radius = float(config.task.peg_radius)
+        self.maze = env.layout.as_dict()
+        self.lo, self.hi = maze_box(self.maze, BOX_MARGIN if camera == "top" else 0.05)
+        self.text_size = max(10, height // 28)
+        aspect = float((self.hi - self.lo)[0] / (self.hi - self.lo)[1]) if camera == "top" else 0
+        if aspect:  # room for the longest text line (more floor shown beside the maze)
+            aspect = max(aspect, min(width, _text_width(self.text_size) + 8)
+                         / max(height - 4.0 * self.text_size, 16))
+        self.key = [KEY]
+        for _ in range(3):  # the key wraps to the scene's width, which its band height sets
+            self.bands = (int(self.text_size * 2.6) + 4,
+                          int((self.text_size - 2) * 1.2 * len(self.key)) + 2)
+            self.scene_w, self.scene_h = scene_size(width, height - sum(self.bands), aspect)
+            self.key = _wrap(KEY.split("   "), _font(max(8, self.text_size - 3)), self.scene_w - 6)
+        self.out_h = -(-(self.scene_h + sum(self.bands)) // 8) * 8  # MP4 blocks of 8 pixels
         model = copy.copy(env.physics.model.ptr)  # visual edits stay on the copy
-        model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
-        model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
-        if camera == "top":
-            arm = model.geom_group == 1  # the Panda's visual capsules (tasks/panda.py)
-            model.geom_rgba[arm, 3] = ARM_ALPHA_TOP
+        model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), self.scene_w)
+        model.vis.global_.offheight = max(int(model.vis.global_.offheight), self.scene_h)
         self.model, self.data = model, mujoco.MjData(model)
-        self.renderer = mujoco.Renderer(model, height, width)
+        self.renderer = mujoco.Renderer(model, self.scene_h, self.scene_w)
+        self.option = mujoco.MjvOption()
         if camera == "top":  # straight down, shadows add no depth cue and cost 3x per frame
             self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
-        self.camera = self._camera(env, camera, width / height)
+            self.option.geomgroup[ARM_GROUP] = 0
+        self.top = camera == "top"
+        self.camera = self._camera(env, camera, self.scene_w / self.scene_h)
         self.z_rel = float(config.task.wall_height)  # overlays at the walls' top
         self._q = None
 
     def _camera(self, env, kind: str, aspect: float):
         mj = self._mj
-        maze = env.layout.as_dict()
-        walls = maze["walls"]
-        xy = np.array([w["center"][:2] for w in walls])
-        reach = np.array([max(w["half_length"], w["half_thickness"]) for w in walls])
-        ends = np.array([maze["entrance"], maze["goal"]])  # the path may leave the walls' box
-        lo = np.minimum((xy - reach[:, None]).min(0), ends.min(0)) - 0.05
-        hi = np.maximum((xy + reach[:, None]).max(0), ends.max(0)) + 0.05
+        lo, hi = self.lo, self.hi
         cam = mj.MjvCamera()
         cam.type = mj.mjtCamera.mjCAMERA_FREE
         cam.lookat[:] = env.task.arena.to_world([*(lo + hi) / 2, 0.0])
@@ -226,47 +242,125 @@ class FrameRenderer:
         f = np.asarray(frame.force_xy, float) * FORCE_SCALE
         rgb = tuple(int(255 * v) for v in force_colour(frame.force_norm, self.threshold))
         self._arrow(draw, tip, f, 4, (*rgb, 255))
+        if self.top:
+            self._landmarks(draw, tip)
         return np.asarray(Image.alpha_composite(base, layer).convert("RGB"))
+
+    def _landmarks(self, draw, tip: np.ndarray) -> None:
+        """The entrance (a green bar across the channel), the goal (a gold ring) and a white ring
+        around the peg, which the top view shows without the arm."""
+        font = _font(max(9, self.text_size - 2))
+        entrance = np.asarray(self.maze["entrance"], float)
+        heading = np.asarray(self.maze.get("entrance_dir", (0.0, 1.0)), float)
+        across = np.array([-heading[1], heading[0]]) * self.width_m / 2
+        a, b = self.project(np.array([entrance - across, entrance + across]))
+        draw.line([tuple(a), tuple(b)], fill=(0, 170, 110, 255), width=4)
+        at = (b[0] + 4, min(max(b[1] - self.text_size, 1), self.scene_h - self.text_size))
+        draw.text(at, "entrance", fill=(0, 120, 80, 255), font=font, stroke_width=2,
+                  stroke_fill=(255, 255, 255, 255))
+        goal = np.asarray(self.maze["goal"], float)
+        g, edge = self.project(np.array([goal, goal + (self.width_m / 3, 0.0)]))
+        r = max(4.0, float(np.hypot(*(edge - g))))
+        draw.ellipse([g[0] - r, g[1] - r, g[0] + r, g[1] + r], outline=(230, 160, 0, 255),
+                     width=3)
+        at = (g[0] + r + 3, min(max(g[1] - self.text_size / 2, 1), self.scene_h - self.text_size))
+        draw.text(at, "goal", fill=(170, 110, 0, 255), font=font, stroke_width=2,
+                  stroke_fill=(255, 255, 255, 255))
+        p, rim = self.project(np.array([tip, tip + (self.peg_radius * 1.8, 0.0)]))
+        r = max(3.0, float(np.hypot(*(rim - p))))
+        draw.ellipse([p[0] - r, p[1] - r, p[0] + r, p[1] + r], outline=(255, 255, 255, 255),
+                     width=2)
 
     def render(self, frame: Frame) -> np.ndarray:
         """The RGB frame of `frame` (uint8, height x width x 3)."""
         self._state(frame)
-        self.renderer.update_scene(self.data, self.camera)
+        self.renderer.update_scene(self.data, self.camera, scene_option=self.option)
         image = self._overlays(self.renderer.render(), frame)
         return self._text(image, frame)
 
-    def _text(self, image: np.ndarray, frame: Frame) -> np.ndarray:
-        from PIL import Image, ImageDraw, ImageFont
+    def _text(self, scene: np.ndarray, frame: Frame) -> np.ndarray:
+        """The scene between a band of two text lines above it and the key below it."""
+        from PIL import Image, ImageDraw
 
-        img = Image.fromarray(image)
+        img = Image.new("RGB", (self.scene_w, self.out_h), (0, 0, 0))
+        img.paste(Image.fromarray(scene), (0, self.bands[0]))
         draw = ImageDraw.Draw(img)
-        size = max(10, img.height // 24)
-        try:
-            font = ImageFont.load_default(size=size)
-        except TypeError:  # Pillow without FreeType sizes
-            font = ImageFont.load_default()
+        size = self.text_size
+        font = _font(size)
         white, red = (255, 255, 255), (255, 90, 90)
-        lines = [(f"step {frame.step}/{frame.total}", white)]
         over = frame.force_norm > self.threshold
-        lines.append((f"|F| {frame.force_norm:5.1f} N (limit {self.threshold:g} N)",
-                      red if over else white))
+        first = [(f"step {frame.step}/{frame.total}  ", white),
+                 (f"|F| {frame.force_norm:4.1f} N (limit {self.threshold:g} N)",
+                  red if over else white)]
+        second = []
         c = frame.command
         if c is not None and self.recovery:
             acted = "recovery acted" if c["recovery"] else "task action"
-            lines.append((f"risk {c['risk']:.3f} (eps {self.eps_risk:g}): {acted}",
-                          red if c["recovery"] else white))
+            second.append((f"risk {c['risk']:.3f} (eps {self.eps_risk:g}): {acted}   ",
+                           red if c["recovery"] else white))
         if frame.end:
-            lines.append((frame.end, (255, 220, 60)))
-        y = 4
-        for text, colour in lines:
-            draw.text((6, y), text, fill=colour, font=font, stroke_width=2, stroke_fill=(0, 0, 0))
-            y += int(size * 1.25)
-        draw.text((6, img.height - int(size * 1.3)), KEY, fill=(230, 230, 230), font=font,
-                  stroke_width=2, stroke_fill=(0, 0, 0))
+            second.append((frame.end, (255, 220, 60)))
+        for row, parts in enumerate((first, second)):
+            x, y = 4, 2 + row * int(size * 1.25)
+            for text, colour in parts:
+                draw.text((x, y), text, fill=colour, font=font)
+                x += int(draw.textlength(text, font=font))
+        for row, text in enumerate(self.key):
+            draw.text((4, self.bands[0] + self.scene_h + int(row * (size - 2) * 1.2)), text,
+                      fill=(230, 230, 230), font=_font(max(8, size - 3)))
         return np.asarray(img)
 
     def close(self) -> None:
         self.renderer.close()
+
+
+def _font(size: int):
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:  # Pillow without FreeType sizes
+        return ImageFont.load_default()
+
+
+def _text_width(size: int) -> int:
+    from PIL import Image, ImageDraw
+
+    return int(ImageDraw.Draw(Image.new("RGB", (1, 1))).textlength(LONGEST_LINE, font=_font(size)))
+
+
+def _wrap(parts: Sequence[str], font, width: int) -> list[str]:
+    """`parts` joined into as few lines as fit `width` pixels in `font`."""
+    from PIL import Image, ImageDraw
+
+    draw, lines = ImageDraw.Draw(Image.new("RGB", (1, 1))), []
+    for part in parts:
+        if lines and draw.textlength(lines[-1] + "   " + part, font=font) <= width:
+            lines[-1] += "   " + part
+        else:
+            lines.append(part)
+    return lines
+
+
+def maze_box(maze: dict, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) maze-frame corners of the walls, the entrance and the goal, plus `margin` (m)."""
+    points = [maze["entrance"], maze["goal"]]  # the path may leave the walls' box
+    for w in maze["walls"]:  # each wall's four corners at its yaw
+        c, s = np.cos(w.get("yaw", 0.0)), np.sin(w.get("yaw", 0.0))
+        for dx in (-w["half_length"], w["half_length"]):
+            for dy in (-w["half_thickness"], w["half_thickness"]):
+                points.append((w["center"][0] + c * dx - s * dy, w["center"][1] + s * dx + c * dy))
+    points = np.asarray(points, dtype=float)
+    return points.min(axis=0) - margin, points.max(axis=0) + margin
+
+
+def scene_size(width: int, height: int, aspect: float) -> tuple[int, int]:
+    """The largest (w, h), multiples of 8, inside width x height with w / h = `aspect` (0 = the
+    whole bound)."""
+    w, h = float(width), float(max(height, 16))
+    if aspect > 0:
+        w, h = (w, w / aspect) if aspect > w / h else (h * aspect, h)
+    return max(16, int(w) // 8 * 8), max(16, int(h) // 8 * 8)
 
 
 def render_frames(env, config, frames: Sequence[Frame], width: int, height: int,

@@ -76,10 +76,32 @@ def test_renders_the_trained_policy_headless(trial, tmp_path):
     import imageio.v3 as iio
 
     frames = iio.imread(out)
-    assert frames.shape == (5, 120, 160, 3)
+    n, h, w, _ = frames.shape  # inside the 160 x 120 bound, the maze's own (portrait) aspect
+    assert n == 5 and h <= 120 and w < 160 and h % 8 == 0 and w % 8 == 0, frames.shape
     scene = frames[:, 40:].reshape(5, -1)  # below the text lines: maze, peg, overlays
     assert (scene.std(axis=1) > 20).all()  # not blank
-    assert iio.imread(gif).shape == (5, 120, 160, 3)
+    assert iio.imread(gif).shape == frames.shape
+
+
+@pytest.mark.slow
+def test_the_top_view_is_cropped_to_the_maze_and_marks_entrance_and_goal(trial, tmp_path):
+    """D-VID-5: a frame of the maze's (portrait) aspect with no empty band of floor or
+    background, and the entrance and the goal drawn in their colours."""
+    out = tmp_path / "top.mp4"
+    result = _render(f"--run={trial}", f"--out={out}", "--max_steps=1")
+    assert result.returncode == 0, result.stderr[-3000:]
+    import imageio.v3 as iio
+
+    frame = iio.imread(out)[0].astype(int)
+    h, w, _ = frame.shape
+    assert h == 360 and w < 0.8 * 480, frame.shape  # shape_1 is taller than wide
+    scene = frame[int(0.2 * h):int(0.8 * h)]  # between the text band and the key
+    black = (scene.max(axis=2) < 25).mean()
+    assert black < 0.02, black  # the frame before the crop was 40 % black around the maze
+    r, g, b = frame[..., 0], frame[..., 1], frame[..., 2]
+    green = (g > 130) & (r < 60) & (b > 70)
+    gold = (r > 190) & (g > 120) & (g < 190) & (b < 70)
+    assert green.sum() > 20 and gold.sum() > 20, (green.sum(), gold.sum())
 
 
 @pytest.mark.slow
@@ -96,7 +118,8 @@ def test_replay_and_user_errors(trial, tmp_path):
 
     frames = iio.imread(out).astype(float)
     steps = pd.read_csv(trial / "steps.csv").query("episode == 0 and step <= 4")
-    assert frames.shape == (len(steps), 240, 320, 3)  # steps 1..4: no row for the start state
+    assert len(frames) == len(steps)  # steps 1..4: no row for the start state
+    assert frames.shape[1] <= 240 and frames.shape[2] <= 320
     # Where the recorded peg moved (the warm-up's random actions), the picture below the text
     # lines changes; the arm is posed at each recorded tip position.
     moved = np.hypot(np.diff(steps["px"]), np.diff(steps["py"]))
