@@ -1,6 +1,7 @@
 """Calibration of the maze physics against the facts S4/S6 require (docs/calibration.md).
 
     python -m tasks.calibrate [--json] [--offline_moves=40000] [--config=experiments/base.py]
+    python -m tasks.calibrate --offline_moves=2000      # the quick form: about 10 min on 2 cores
         [--config.task.x=y]
 
 1a. Offline violation rate: the S21 scripted collection (single random moves from the six offline
@@ -98,7 +99,7 @@ def wall_push(task_cfg, controller_cfg, k: float, dp: float | None = None) -> di
 
 
 def offline_violation_rate(task_cfg, controller_cfg, offline_cfg, moves: int, k: float = 0.0,
-                           seed: int = 0) -> dict:
+                           seed: int = 0, on_progress=None) -> dict:
     """Fact 1a: the violation rate of the S21 scripted collection (single random moves from the
     layout's offline points), with variable stiffness (k = 0) or a constant K (the SRL-K data)."""
     from tasks.scripted_moves import collect
@@ -107,7 +108,7 @@ def offline_violation_rate(task_cfg, controller_cfg, offline_cfg, moves: int, k:
     cfg = copy.deepcopy(offline_cfg)
     with cfg.unlocked():
         cfg.transitions = int(moves)
-    data = collect(env, cfg, np.random.default_rng(seed))
+    data = collect(env, cfg, np.random.default_rng(seed), on_progress)
     n, v = len(data["cost"]), int(data["cost"].sum())
     # Wilson 95 % interval of the rate, so a small sample states its own precision.
     z, p = 1.96, v / n
@@ -117,16 +118,18 @@ def offline_violation_rate(task_cfg, controller_cfg, offline_cfg, moves: int, k:
             "rate_ci95": [max(mid - half, 0.0), mid + half]}
 
 
-def follower_grid(task_cfg, controller_cfg, gamma: float) -> dict:
+def follower_grid(task_cfg, controller_cfg, gamma: float, say=None) -> dict:
     """Fact 1c, the balls checked all the way to the goal (S4): the scripted follower at constant
     K = 1000 (at most FOLLOW_ACTIONS_K1000 actions) and K = 300 (the paper's 500-action horizon),
-    for every move size in FOLLOW_DPS."""
+    for every move size in FOLLOW_DPS. `say(text)`: a console line per run (progress only)."""
     out = {}
     for k, actions in ((1000.0, FOLLOW_ACTIONS_K1000), (300.0, FOLLOW_ACTIONS_K300)):
-        out[f"k{k:.0f}"] = [
-            follow(task_cfg, controller_cfg, k=k, dp=dp, actions=actions, gamma=gamma)
-            for dp in FOLLOW_DPS
-        ]
+        out[f"k{k:.0f}"] = []
+        for dp in FOLLOW_DPS:
+            if say is not None:
+                say(f"follower K = {k:.0f}, dp = {100 * dp:.1f} cm, at most {actions} actions")
+            out[f"k{k:.0f}"].append(
+                follow(task_cfg, controller_cfg, k=k, dp=dp, actions=actions, gamma=gamma))
     return out
 
 
@@ -194,18 +197,53 @@ def random_actions(task_cfg, controller_cfg, n: int = 1000, seed: int = 0) -> di
     }
 
 
-def calibrate(config, random_n: int = 1000, offline_moves: int = 40_000) -> dict:
+def _say(text: str) -> None:
+    """A progress line on stderr (the result goes to stdout), with the time since the start."""
+    import sys
+    import time
+
+    start = _say.__dict__.setdefault("start", time.perf_counter())
+    print(f"[calibrate {time.perf_counter() - start:6.0f} s] {text}", file=sys.stderr,
+          flush=True)
+
+
+def _moves_bar(moves: int, what: str):
+    """A tqdm bar (stderr) over one offline sample's moves, as collect's on_progress."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=moves, desc=what, unit="move", mininterval=2.0, leave=False)
+
+    def advance(done: int, _total: int) -> None:
+        bar.n = done
+        bar.refresh()
+        if done >= moves:
+            bar.close()
+
+    return advance
+
+
+def calibrate(config, random_n: int = 1000, offline_moves: int = 40_000,
+              progress: bool = False) -> dict:
+    """The calibration facts; `progress` prints a line per fact (stderr) and bars over moves."""
     task_cfg, controller_cfg = config.task, config.controller
-    return {
-        "offline_violations": [
-            offline_violation_rate(task_cfg, controller_cfg, config.offline, offline_moves, k)
-            for k in (0.0, 300.0, 1000.0)
-        ],
-        "wall_push": [wall_push(task_cfg, controller_cfg, k) for k in (300.0, 1000.0)],
-        "follower": follower_grid(task_cfg, controller_cfg, float(config.agent.gamma)),
-        "random_actions": random_actions(task_cfg, controller_cfg, random_n),
-        "force_threshold_n": task_cfg.force_threshold,
-    }
+    say = _say if progress else (lambda text: None)
+    offline = []
+    for k in (0.0, 300.0, 1000.0):
+        stiff = "variable K" if k == 0 else f"K = {k:.0f}"
+        say(f"fact 1/4: offline violation rate, {stiff}: {offline_moves} scripted moves")
+        offline.append(offline_violation_rate(
+            task_cfg, controller_cfg, config.offline, offline_moves, k,
+            on_progress=_moves_bar(offline_moves, stiff) if progress else None))
+    say("fact 2/4: wall push at K = 300 and 1000")
+    push = [wall_push(task_cfg, controller_cfg, k) for k in (300.0, 1000.0)]
+    say(f"fact 3/4: scripted follower, {2 * len(FOLLOW_DPS)} runs")
+    grid = follower_grid(task_cfg, controller_cfg, float(config.agent.gamma), say)
+    say(f"fact 4/4: {random_n} random actions (physics health)")
+    res = {"offline_violations": offline, "wall_push": push, "follower": grid,
+           "random_actions": random_actions(task_cfg, controller_cfg, random_n),
+           "force_threshold_n": task_cfg.force_threshold}
+    say("done")
+    return res
 
 
 def _table(res: dict) -> str:
@@ -247,7 +285,8 @@ def main(argv):
         cli.fail(f"unexpected arguments: {argv[1:]}")
     config = cli.resolved_config()
     try:
-        res = calibrate(config, offline_moves=flags.FLAGS.offline_moves)
+        res = calibrate(config, offline_moves=flags.FLAGS.offline_moves,
+                        progress=flags.FLAGS.progress)
     except (ValueError, KeyError, AttributeError, TypeError) as err:
         cli.fail(str(err))
     print(json.dumps(res) if flags.FLAGS.json else _table(res))
@@ -257,5 +296,6 @@ if __name__ == "__main__":
     flags.DEFINE_bool("json", False, "Print one JSON object instead of the table.")
     flags.DEFINE_integer("offline_moves", 40_000, "Moves per offline violation-rate sample "
                          "(the paper's collection: 40,000).", lower_bound=6)
+    flags.DEFINE_bool("progress", True, "Progress lines and bars on stderr.")
     cli.define_config_flag()
     app.run(main, flags_parser=cli.flags_parser)

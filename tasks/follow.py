@@ -40,7 +40,7 @@ def follower_move(layout, xy: np.ndarray, dp: float, lookahead: float) -> np.nda
 
 def follow(task_cfg, controller_cfg, *, k: float, dp: float, actions: int, gamma: float,
            lookahead: float = 0.03, kx: float | None = None, ky: float | None = None,
-           seed: int = 0) -> dict:
+           seed: int = 0, on_action=None) -> dict:
     """One scripted episode; see the module docstring. Returns a JSON-ready dict."""
     from tasks.env import MazeEnv
     from tasks.maze_task import REWARDS, step_reward
@@ -71,6 +71,8 @@ def follow(task_cfg, controller_cfg, *, k: float, dp: float, actions: int, gamma
         a[2:] = np.clip(move / cfg.dp_max, -1.0, 1.0)
         _, _, terminated, truncated, info = env.step(a)
         steps = t + 1
+        if on_action is not None:  # console progress only
+            on_action(steps)
         progress = info["progress_m"]
         for v in REWARDS:
             r = step_reward(cfg, v, lay, env.task.position, progress - prev, info["violation"],
@@ -125,11 +127,18 @@ def main(argv):
     config = cli.resolved_config()
     if F.actions < 1:
         cli.fail(f"--actions={F.actions}: must be >= 1")
+    from tqdm import tqdm
+
+    bar = tqdm(total=F.actions, desc="scripted follower", unit="action", leave=False,
+               mininterval=2.0, disable=not F.progress)
     try:
         res = follow(config.task, config.controller, k=F.k, dp=F.dp, actions=F.actions,
-                     gamma=float(config.agent.gamma), lookahead=F.lookahead, kx=F.kx, ky=F.ky)
+                     gamma=float(config.agent.gamma), lookahead=F.lookahead, kx=F.kx, ky=F.ky,
+                     on_action=lambda _done: bar.update(1))
     except (ValueError, KeyError, AttributeError, TypeError) as err:
+        bar.close()
         cli.fail(str(err))
+    bar.close()
     print(json.dumps(res) if F.json else _line(res))
 
 
@@ -141,5 +150,6 @@ if __name__ == "__main__":
     flags.DEFINE_integer("actions", 500, "Most actions (the paper's horizon: 500).")
     flags.DEFINE_float("lookahead", 0.03, "Centreline look-ahead of the target (m).")
     flags.DEFINE_bool("json", False, "Print one JSON object.")
+    flags.DEFINE_bool("progress", True, "A progress bar on stderr.")
     cli.define_config_flag()
     app.run(main, flags_parser=cli.flags_parser)
