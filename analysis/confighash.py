@@ -15,10 +15,14 @@ from typing import Any
 def identity_view(config: dict[str, Any]) -> dict[str, Any]:
     """The config as its identity sees it: keys that act only under a condition are left out
     where they cannot act, so adding them left the identity of every other trial as it was
-    (offline.family_layouts acts only on the generated family, D-GEN-9)."""
+    (offline.family_layouts acts only on the generated family, D-GEN-9; agent.reproducible =
+    False runs as every trial before the key, D-REPRO-1)."""
     task, off = config.get("task", {}), config.get("offline", {})
     if "family_layouts" in off and task.get("layout") != "gen:*":
         config = {**config, "offline": {k: v for k, v in off.items() if k != "family_layouts"}}
+    agent = config.get("agent", {})
+    if agent.get("reproducible") is False:  # D-REPRO-1: as the records made before the key
+        config = {**config, "agent": {k: v for k, v in agent.items() if k != "reproducible"}}
     return config
 
 

@@ -191,6 +191,11 @@ def agent_config() -> ml_collections.ConfigDict:
     # docs/benchmarks.md. False = the eager updates only.
     a.compile = True
     a.compile_after = 1000
+    # D-REPRO-1: bitwise-stable CPU numerics (srlvic/numerics.py): torch's portable kernels
+    # (ATEN_CPU_CAPABILITY=default), MKL's reproducible path (MKL_CBWR=COMPATIBLE), baseline-ISA
+    # compiled code, deterministic algorithms, fixed threads, so the same seed gives the same
+    # records on any x86-64 machine. Cost: benchmarks/reproducible.py, docs/benchmarks.md.
+    a.reproducible = True
     return a
 
 

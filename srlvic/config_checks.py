@@ -272,6 +272,7 @@ RULES: dict[str, Check] = {
     "agent.torch_threads": positive_int,
     "agent.compile": boolean,
     "agent.compile_after": non_negative_int,
+    "agent.reproducible": boolean,  # D-REPRO-1
     # offline (S21, S22)
     "offline.transitions": positive_int,
     "offline.num_points": positive_int,

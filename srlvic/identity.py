@@ -20,7 +20,7 @@ from typing import Any
 import ml_collections
 
 from analysis import confighash
-from srlvic import records
+from srlvic import numerics, records
 from srlvic.cli import LaunchError
 
 CONFIG_FILE = "config.json"
@@ -67,6 +67,24 @@ def package_versions() -> dict[str, str | None]:
     return versions
 
 
+def versions_differ(path: str, running: dict[str, str | None] | None = None) -> str:
+    """'torch 2.13.0 -> 2.14.0, mujoco 4.0.1 -> 4.1.0' for the packages whose version in the
+    trial's config.json differs from `running` (default: this process's); '' when none does or
+    nothing is recorded (D-REPRO-4)."""
+    try:
+        with open(os.path.join(path, CONFIG_FILE)) as f:
+            recorded = json.load(f).get("versions") or {}
+    except (OSError, ValueError):
+        return ""
+    return compare_versions(recorded, running or package_versions())
+
+
+def compare_versions(recorded: dict[str, Any], running: dict[str, Any]) -> str:
+    pairs = [f"{k} {recorded[k]} -> {running.get(k)}" for k in sorted(recorded)
+             if k in running and recorded[k] != running.get(k)]
+    return ", ".join(pairs)
+
+
 def git_commit() -> dict[str, Any] | None:
     """The source tree's commit and whether it had uncommitted changes, or None outside git."""
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -93,6 +111,7 @@ def run_record(config: ml_collections.ConfigDict) -> dict[str, Any]:
         "config_hash": config_hash(config),
         "config": config_dict(config),
         "versions": package_versions(),
+        "numerics": numerics.record(),  # D-REPRO-1: what agent.reproducible set in this process
         "git": git_commit(),
         "created_unix": time.time(),
     }

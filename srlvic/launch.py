@@ -36,7 +36,7 @@ from typing import Any
 
 import ml_collections
 
-from srlvic import config_checks
+from srlvic import config_checks, numerics
 from srlvic.cli import LaunchError, check_writable_dir, fail, last_line, run_app
 from srlvic.identity import trial_dir, trial_state
 from srlvic.launchers import (
@@ -186,6 +186,7 @@ def main(argv: Sequence[str]) -> None:
         return
     start = time.time()
     if len(to_run) == 1 and FLAGS.launcher == "local" and FLAGS.seeds is None:
+        numerics.set_env(to_run[0][0].agent)  # D-REPRO-1: before anything here loads torch
         from srlvic.checkpoints import CheckpointError
         from srlvic.lock import LockError
 

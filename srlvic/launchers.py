@@ -12,13 +12,15 @@ from typing import Any
 
 import ml_collections
 
+from srlvic import numerics
 from srlvic.cli import LaunchError, quiet_library_logs
-from srlvic.identity import config_dict, prepare_trial, tuples
+from srlvic.identity import config_dict, prepare_trial, tuples, versions_differ
 from srlvic.progress import Slots, TrialView, format_duration, queued_line, summary_line
 
 
 def check_resumable(path: str) -> None:
-    """LaunchError if a trial to resume is held by a live process or has no usable checkpoint."""
+    """LaunchError if a trial to resume is held by a live process or has no usable checkpoint;
+    one warning line if its recorded package versions differ from the running ones (D-REPRO-4)."""
     from srlvic import checkpoints, lock, train_state
 
     try:
@@ -26,6 +28,10 @@ def check_resumable(path: str) -> None:
         train_state.check_resumable(path)
     except (lock.LockError, checkpoints.CheckpointError) as e:
         raise LaunchError(str(e)) from None
+    differ = versions_differ(path)
+    if differ:
+        print(f"warning: {path} was recorded with other package versions ({differ}); the resumed "
+              "episodes may not match an uninterrupted run", file=sys.stderr)
 
 
 def run_one(
@@ -39,7 +45,6 @@ def run_one(
     and probe included) and `offline_wall_s` (when this run did the offline stage)."""
     import logging
 
-    from srlvic import trainer
     from srlvic.lock import TrialLock
 
     start = time.perf_counter()
@@ -60,6 +65,8 @@ def run_one(
 
     # The trainer logs to the trial's log.txt; keep the console for the progress bars.
     logging.getLogger("srlvic").propagate = False
+    numerics.prepare(config.agent, warn)  # D-REPRO-1: before the trainer imports torch
+    from srlvic import trainer
     with TrialLock(path, warn=warn):
         prepare_trial(config, path)
         summary = dict(trainer.run_trial(config, path, progress=progress, on_stage=staged) or {})
@@ -121,11 +128,10 @@ _QUEUE = None
 
 
 def _init_worker(queue, threads: int) -> None:
+    """No torch here: run_one sets agent.reproducible's environment before torch loads (the
+    trainer sets the thread count)."""
     global _QUEUE
     _QUEUE = queue
-    import torch
-
-    torch.set_num_threads(threads)
 
 
 def _pool_task(config_data: dict[str, Any], path: str, key: int) -> dict[str, Any]:
@@ -142,10 +148,7 @@ def _pool_task(config_data: dict[str, Any], path: str, key: int) -> dict[str, An
 
 
 def _submitit_task(config_data: dict[str, Any], path: str) -> dict[str, Any]:
-    import torch
-
-    torch.set_num_threads(int(config_data["agent"]["torch_threads"]))
-    quiet_library_logs()
+    quiet_library_logs()  # run_one sets the numerics before torch loads, the trainer the threads
     return run_one(config_data, path)
 
 
@@ -186,8 +189,12 @@ def run_pool(
     results: dict[int, dict[str, Any] | BaseException] = {}
     os.environ.setdefault("OMP_NUM_THREADS", str(threads))  # inherited by the spawned workers
     try:
+        # Trials that differ in agent.reproducible cannot share a process (its torch loads once
+        # with one environment): then each trial gets a fresh worker.
+        mixed = len({tuple(numerics.wanted_env(cfg.agent).items()) for cfg, _ in trials}) > 1
         with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                                 initargs=(q, threads)) as pool:
+                                 initargs=(q, threads),
+                                 max_tasks_per_child=1 if mixed else None) as pool:
             futures = {
                 pool.submit(_pool_task, config_dict(cfg), path, i): i
                 for i, (cfg, path) in enumerate(trials)
