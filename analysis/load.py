@@ -34,9 +34,11 @@ import re
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from analysis import confighash
+from analysis.trialtime import trial_time
 
 ID_COLUMNS = ["label", "experiment", "group", "seed"]
 EPISODE_COLUMNS = [
@@ -285,6 +287,20 @@ def _commit(meta: dict[str, Any]) -> str | None:
     return meta.get("git_commit")
 
 
+def progress_along(centreline: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Arc length (m) of the closest centreline point for each row of xy (n, 2)."""
+    a, b = centreline[:-1], centreline[1:]
+    seg = b - a
+    length = np.linalg.norm(seg, axis=1)
+    direction = seg / length[:, None]
+    cum = np.concatenate([[0.0], np.cumsum(length)])
+    rel = xy[:, None, :] - a[None, :, :]
+    t = np.clip(np.einsum("nkj,kj->nk", rel, direction), 0.0, length)
+    closest = a[None] + t[..., None] * direction[None]
+    k = np.argmin(((closest - xy[:, None, :]) ** 2).sum(-1), axis=1)
+    return cum[k] + t[np.arange(len(xy)), k]
+
+
 def maze_walls(maze: dict[str, Any]) -> list[tuple[float, float, float, float, float]]:
     """maze.json walls as (cx, cy, half_x, half_y, yaw) boxes, half sizes in the wall's own frame.
 
@@ -313,7 +329,7 @@ def _config_row(trial: Trial, label: str, episodes: pd.DataFrame) -> dict[str, A
     # episodes.csv holds each episode's own wall time (S27), so an unfinished run's is their sum.
     summed_wall = float(episodes["wall_time_s"].sum()) if "wall_time_s" in episodes and len(
         episodes) else float("nan")
-    done_wall = (trial.done or {}).get("wall_time_s")
+    parts = trial_time(trial.done or {})
     return {
         "label": label, "experiment": trial.experiment, "group": trial.group, "seed": trial.seed,
         "path": str(trial.path),
@@ -328,8 +344,11 @@ def _config_row(trial: Trial, label: str, episodes: pd.DataFrame) -> dict[str, A
         "hidden": config_value(cfg, "agent.hidden"),
         "episodes_recorded": int(len(episodes)),
         "done": trial.done is not None,
-        # S32: the DONE summary's wall time, else the sum of the episode rows' wall times.
-        "wall_time_s": float(done_wall) if done_wall is not None else summed_wall,
+        # S32, D-UX-4: the trial's time (analysis.trialtime) from DONE, else the sum of the
+        # episode rows' wall times; its parts where DONE records them.
+        "wall_time_s": parts["total"] if parts["total"] is not None else summed_wall,
+        "offline_s": parts["offline"], "training_s": parts["training"],
+        "final_test_s": parts["final_test"],
     }
 
 

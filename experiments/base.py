@@ -210,6 +210,11 @@ def agent_config() -> ml_collections.ConfigDict:
     # D-LEARN-2: LayerNorm after each hidden layer of the task critic (TwinQ) / of the actor.
     a.critic_layernorm = False
     a.actor_layernorm = False
+    # D-REPRO-1: bitwise-stable CPU numerics (srlvic/numerics.py): torch's portable kernels
+    # (ATEN_CPU_CAPABILITY=default), MKL's reproducible path (MKL_CBWR=COMPATIBLE), baseline-ISA
+    # compiled code, deterministic algorithms, fixed threads, so the same seed gives the same
+    # records on any x86-64 machine. Cost: benchmarks/reproducible.py, docs/benchmarks.md.
+    a.reproducible = True
     return a
 
 

@@ -276,6 +276,7 @@ RULES: dict[str, Check] = {
     "agent.offline_task_fraction": lambda v: None if v == 0 else open_interval(0, 1)(v),  # 0: off
     "agent.critic_layernorm": boolean,
     "agent.actor_layernorm": boolean,
+    "agent.reproducible": boolean,  # D-REPRO-1
     # offline (S21, S22)
     "offline.transitions": positive_int,
     "offline.num_points": positive_int,

@@ -14,14 +14,15 @@ from typing import Any
 import ml_collections
 
 from analysis.writable import free_bytes, no_space
-from srlvic import interrupt
+from srlvic import interrupt, numerics
 from srlvic.cli import LaunchError, quiet_library_logs
-from srlvic.identity import config_dict, prepare_trial, tuples
+from srlvic.identity import config_dict, prepare_trial, tuples, versions_differ
 from srlvic.progress import TrialView, format_duration, summary_line
 
 
 def check_resumable(path: str) -> None:
-    """LaunchError if a trial to resume is held by a live process or has no usable checkpoint."""
+    """LaunchError if a trial to resume is held by a live process or has no usable checkpoint;
+    one warning line if its recorded package versions differ from the running ones (D-REPRO-4)."""
     from srlvic import checkpoints, lock, train_state
 
     try:
@@ -29,6 +30,10 @@ def check_resumable(path: str) -> None:
         train_state.check_resumable(path)
     except (lock.LockError, checkpoints.CheckpointError) as e:
         raise LaunchError(str(e)) from None
+    differ = versions_differ(path)
+    if differ:
+        print(f"warning: {path} was recorded with other package versions ({differ}); the resumed "
+              "episodes may not match an uninterrupted run", file=sys.stderr)
 
 
 def _note(path: str, message: str) -> None:
@@ -61,7 +66,6 @@ def run_one(
     A stop signal (`interrupt.Interrupted`) leaves a line in log.txt and releases the lock."""
     import logging
 
-    from srlvic import trainer
     from srlvic.lock import TrialLock
     from srlvic.probe import PROBE_CSV, probe_critic, probe_run
     from srlvic.records import DiskFull
@@ -99,6 +103,8 @@ def run_one(
 
     # The trainer logs to the trial's log.txt; keep the console for the progress bars.
     logging.getLogger("srlvic").propagate = False
+    numerics.prepare(config.agent, warn)  # D-REPRO-1: before the trainer imports torch
+    from srlvic import trainer
     with TrialLock(path, warn=warn):
         try:
             prepare_trial(config, path)

@@ -22,6 +22,7 @@ import os
 import pickle
 import queue as queue_module
 import signal
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -79,12 +80,16 @@ def run_pool(
     import multiprocessing as mp
 
     from srlvic.identity import config_dict
-    from srlvic.progress import TrialView
+    from srlvic.progress import Slots, TrialView, queued_line
 
     ctx = mp.get_context("spawn")
     q = ctx.Queue()
     threads = int(trials[0][0].agent.torch_threads)
-    views = {i: TrialView(cfg, i, show_progress) for i, (cfg, _) in enumerate(trials)}
+    slots = Slots()  # a bar per running trial; queued ones get theirs when they start
+    views = {i: TrialView(cfg, i, show_progress, slots) for i, (cfg, _) in enumerate(trials)}
+    plan = queued_line(trials, workers)
+    if plan and show_progress:
+        print(plan, file=sys.stderr)
     results: dict[int, Any] = {}
     running: dict[int, Any] = {}
     waiting = list(range(len(trials)))

@@ -48,7 +48,8 @@ def _study(tmp_path, k300_at_balls: bool = True, vic_test=(100, 0), nobody: bool
                                                                     90, 0)
             write_trial(tmp_path, f"{stem}-quick", seed, episodes=ep, evaluation=test,
                         steps=_k300_steps(k300_at_balls) if stem == "srl_k300" else None,
-                        config=cfg, done={"train_wall_time_s": 3600.0})
+                        config=cfg, done={"train_wall_time_s": 3000.0,
+                                                       "wall_time_s": 3600.0})
     runs = load_runs(tmp_path)
     table = findings.study_table(runs)
     return table, findings.judge_all(table, findings.episode_ends(runs))
@@ -70,8 +71,19 @@ def test_all_findings_reproduced_when_the_records_show_them(tmp_path):
     table = result[0]
     assert set(table["cohort"]) == {"quick"}
     vic = table[table["role"] == "SRL-VIC"]
-    assert vic["ratio"].tolist() == [13 / 3, 13 / 3] and vic["train_hours"].tolist() == [1.0, 1.0]
+    assert vic["ratio"].tolist() == [13 / 3, 13 / 3] and vic["hours"].tolist() == [1.0, 1.0]
     assert _verdicts(result) == {f: "reproduced" for f in ("F1", "F2", "F3", "F4", "F5")}
+
+
+def test_a_finding_is_judged_when_its_own_roles_have_trials(tmp_path):
+    """F5 concerns SRL-VIC alone: judged without the other experiments; F1 needs all four."""
+    table, _ = _study(tmp_path)
+    only_vic = table[table["role"] == "SRL-VIC"]
+    got = {f["id"]: f for f in findings.judge(only_vic, pd.DataFrame())}
+    assert got["F5"]["verdict"] == "reproduced"
+    assert got["F1"]["verdict"] == "not judged"
+    assert got["F1"]["evidence"] == "no trials for Std_RL-VIC, SRL-K300, SRL-K1000"
+    assert "SRL-VIC" not in got["F4"]["evidence"]  # only the missing role is named
 
 
 def test_no_successes_means_no_ratio_finding(tmp_path):
@@ -107,7 +119,9 @@ def test_cli_markdown_and_bad_runs(tmp_path):
            f"--out={out}"]
     subprocess.run(cmd, check=True, capture_output=True)
     text = out.read_text()
-    assert "**F1: reproduced.**" in text and "| SRL-K300 |" in text
+    assert "- **F1.** Claim (paper): SRL-VIC has the best (S+1)/(V+1)" in text
+    assert "; here: SRL-VIC mean ratio" in text and "; **reproduced**." in text
+    assert "| SRL-K300 |" in text
     again = subprocess.run(cmd, capture_output=True, text=True)
     assert again.returncode == 2 and "exists" in again.stderr
     empty = subprocess.run([sys.executable, "-m", "analysis.findings",
