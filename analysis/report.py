@@ -28,7 +28,7 @@ from typing import Any
 import pandas as pd
 from absl import app, flags
 
-from analysis import figures, findings, generalisation, metrics
+from analysis import figures, findings, generalisation, metrics, safety
 from analysis.load import Runs, config_value, load_runs
 from analysis.writable import check_writable_dir
 
@@ -285,6 +285,8 @@ def build_report(runs_dir: str | Path, out_dir: str | Path, reward_quirk: bool =
     md.extend(generalisation.report_section(runs_dir, out))  # when the runs hold such records
     md += _findings_section(runs)
     md += _probe_section(runs, out)
+    md += safety.report_section([(runs.label_of(t), t.seed, t.path) for t in runs.trials], out,
+                                markdown_table)  # trials with a safety audit (D-SAFE-5)
     md += _trajectory_section(runs, out, labels, episodes_for_traj, traj_every)
     md += _video_section(runs, out, labels)
     path = out / "report.md"

@@ -184,6 +184,20 @@ def agent_config() -> ml_collections.ConfigDict:
     a.recovery_hidden = 256
     # S18: gate threshold; recovery acts iff Q_risk(s, a_task) > eps_risk.
     a.eps_risk = 0.7
+    # D-SAFE-1: the action the recovery loss evaluates Q_risk at: 'raw' (the unclipped sample, as
+    # Recovery RL) or 'executed' (clamped to [-1, 1], the action the gate hands out).
+    a.recovery_loss_action = "raw"
+    # D-SAFE-2: reduction over the twin Q_risk heads in the recovery loss: 'max' (Recovery RL),
+    # 'mean' or 'min' (the gate and the Bellman target keep the max).
+    a.recovery_risk_reduce = "max"
+    # D-SAFE-3: re-check the recovery action with the critic (False = Recovery RL's single check);
+    # above eps_risk the gate executes the fallback: 'least_risky' of gate_candidates actions
+    # (recovery, task, hold, moves of gate_fallback_step at k_min) or 'along_force' (a move of
+    # gate_fallback_step at k_min along the measured force). srlvic/gate.py.
+    a.gate_recheck = False
+    a.gate_fallback = "least_risky"
+    a.gate_candidates = 16
+    a.gate_fallback_step = 0.3
     a.torch_threads = 1
     # D-PERF-1: run every learner update (SAC; Q_risk + recovery) as one torch.compile graph
     # (srlvic/agents/fused.py) once the learner has made `compile_after` eager updates, so a run
@@ -208,6 +222,13 @@ def offline_config() -> ml_collections.ConfigDict:
     # generated layouts (drawn from offline.seed), each compiled once; 0 = a new layout at every
     # reset (one model compile per reset). Ignored on a single layout.
     o.family_layouts = 50
+    # D-SAFE-4: shares of the transitions whose move starts right in front of the first ball
+    # (ball_starts) or pressed into a wall or the ball row at a force drawn from contact_forces
+    # (N; contact_starts); 0 = every move starts at an offline point after a reset (S21, the
+    # paper), so the critic never sees a contact state offline. tasks/scripted_moves.py.
+    o.ball_starts = 0.0
+    o.contact_starts = 0.0
+    o.contact_forces = (5.0, 10.0, 15.0, 20.0)
     # S22: pre-training updates of Q_risk and the recovery policy at batch 256.
     o.pretrain_updates = 10_000
     # Where datasets are cached (keyed by the collection config's hash, reused across seeds and

@@ -19,6 +19,8 @@ from typing import Any
 
 import ml_collections
 
+from srlvic import config_safety
+
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 
 
@@ -272,6 +274,7 @@ RULES: dict[str, Check] = {
     "agent.torch_threads": positive_int,
     "agent.compile": boolean,
     "agent.compile_after": non_negative_int,
+    **config_safety.RULES,  # agent.recovery_*, agent.gate_*, offline.*_starts (D-SAFE-1..4)
     # offline (S21, S22)
     "offline.transitions": positive_int,
     "offline.num_points": positive_int,
@@ -351,6 +354,7 @@ def _cross_checks(flat: dict[str, Any]) -> None:
     if transitions is not None and points is not None and transitions < points:
         _fail("offline.transitions", transitions,
               f"must be >= offline.num_points={points!r} (S21 split)")
+    config_safety.cross_checks(flat, _fail)
     _check_layout_file(flat)
     listed = _listed_offline_points(flat.get("task.layout"))
     if points is not None and listed is not None and points != listed:
@@ -387,10 +391,8 @@ def validate(config: ml_collections.ConfigDict | Mapping[str, Any]) -> None:
     d = config.to_dict() if isinstance(config, ml_collections.ConfigDict) else dict(config)
     flat = _flatten(d)
     for path, check in RULES.items():
-        if path in flat:
-            problem = check(flat[path])
-            if problem:
-                _fail(path, flat[path], problem)
+        if path in flat and (problem := check(flat[path])):
+            _fail(path, flat[path], problem)
     for path, value in flat.items():
         if path not in RULES and isinstance(value, float) and not math.isfinite(value):
             _fail(path, value, "must be a finite number")

@@ -2,8 +2,21 @@
 
 `RiskGate.select`: risk = max_k Q_risk_k(w, a_task) on the online critic; recovery iff risk >
 eps_risk (strict, as Recovery RL), then a_exec = pi_rec(w) (its mean when deterministic: our
-documented difference, Recovery RL samples it even in evaluation). The recovery action is not
-re-checked. Every executed action is clipped to [-1, 1] (S14).
+documented difference, Recovery RL samples it even in evaluation). Every executed action is
+clipped to [-1, 1] (S14).
+
+Re-check (D-SAFE-3, `agent.gate_recheck`; off = Recovery RL, which never re-checks): the recovery
+action is judged by the same critic, and if its risk is above eps_risk too the gate executes the
+fallback `agent.gate_fallback` instead:
+- 'least_risky': the candidate the critic rates lowest among `agent.gate_candidates` actions: the
+  recovery action, the task action, holding still at k_min, and moves of normalised size
+  `agent.gate_fallback_step` at k_min in evenly spaced directions (a fixed set: no random draw,
+  so the gate has no state of its own and a resume replays exactly). Ties go to the earlier
+  candidate in that order.
+- 'along_force': a move of size `agent.gate_fallback_step` at k_min along the measured contact
+  force (the force the environment exerts on the peg points away from the contact), holding
+  still when the measured force is zero.
+`RiskGate.last` names what the last call executed: 'task', 'recovery' or 'fallback'.
 
 `PassThroughGate` (Std_RL-VIC, S24) always executes the task action. Given a safety critic it still
 reports that critic's risk for logging; without one the risk is NaN.
@@ -12,25 +25,79 @@ reports that critic's risk for logging; without one the risk is NaN.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import torch
 
+FALLBACKS = ("least_risky", "along_force")
+
+
+class GateOptions(NamedTuple):
+    """The re-check of D-SAFE-3 (agent.gate_*); the default is Recovery RL's gate."""
+
+    recheck: bool = False
+    fallback: str = "least_risky"
+    candidates: int = 16
+    step: float = 0.3
+
+
+def gate_options(agent_cfg) -> GateOptions:
+    """GateOptions of `config.agent`; configs written before the keys existed: no re-check."""
+    d = GateOptions()
+    return GateOptions(
+        recheck=bool(agent_cfg.get("gate_recheck", d.recheck)),
+        fallback=str(agent_cfg.get("gate_fallback", d.fallback)),
+        candidates=int(agent_cfg.get("gate_candidates", d.candidates)),
+        step=float(agent_cfg.get("gate_fallback_step", d.step)),
+    )
+
+
+def _risks(safety_critic, wrench: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """max-twin risk of each row of `actions` (n, 4) at one wrench, shape (n,)."""
+    with torch.inference_mode():
+        a = torch.as_tensor(np.atleast_2d(actions), dtype=torch.float32)
+        w = torch.as_tensor(wrench, dtype=torch.float32).unsqueeze(0).expand(len(a), -1)
+        return safety_critic.risk(w, a).numpy().astype(np.float64)
+
 
 def _risk(safety_critic, wrench: np.ndarray, a_task: np.ndarray) -> float:
-    with torch.inference_mode():
-        w = torch.as_tensor(wrench, dtype=torch.float32).unsqueeze(0)
-        a = torch.as_tensor(a_task, dtype=torch.float32).unsqueeze(0)
-        return float(safety_critic.risk(w, a)[0])
+    return float(_risks(safety_critic, wrench, a_task)[0])
+
+
+def fixed_candidates(n: int, step: float) -> np.ndarray:
+    """The n - 2 fixed candidates of 'least_risky' (after the recovery and the task action):
+    hold still at k_min, then n - 3 moves of size `step` at k_min, directions 2 pi j / (n - 3)."""
+    rows = [np.array([-1.0, -1.0, 0.0, 0.0])]
+    m = max(int(n) - 3, 0)
+    for j in range(m):
+        angle = 2.0 * math.pi * j / m
+        rows.append(np.array([-1.0, -1.0, step * math.cos(angle), step * math.sin(angle)]))
+    return np.stack(rows[: max(int(n) - 2, 0)]) if int(n) > 2 else np.zeros((0, 4))
+
+
+def along_force(force_xy: np.ndarray, step: float) -> np.ndarray:
+    """A move of normalised size `step` at k_min along the measured force (0: hold still)."""
+    f = np.asarray(force_xy, dtype=np.float64)
+    norm = float(np.hypot(f[0], f[1]))
+    d = f / norm if norm > 0 else np.zeros(2)
+    return np.array([-1.0, -1.0, step * d[0], step * d[1]])
 
 
 class RiskGate:
-    def __init__(self, safety_critic, recovery_policy, eps_risk: float):
+    def __init__(self, safety_critic, recovery_policy, eps_risk: float,
+                 options: GateOptions | None = None):
         self.safety_critic, self.recovery_policy, self.eps_risk = (
             safety_critic,
             recovery_policy,
             eps_risk,
         )
+        self.options = options or GateOptions()
+        if self.options.fallback not in FALLBACKS:
+            raise ValueError(f"gate fallback must be one of {FALLBACKS}, got "
+                             f"{self.options.fallback!r}")
+        self._fixed = fixed_candidates(self.options.candidates, self.options.step)
+        self.last = "task"
 
     def select(
         self, obs_scaled9: np.ndarray, a_task: np.ndarray, deterministic: bool
@@ -39,14 +106,37 @@ class RiskGate:
         a_task = np.clip(np.asarray(a_task, dtype=np.float64), -1.0, 1.0)
         wrench = np.asarray(obs_scaled9)[: self.safety_critic.wrench_dim]
         risk = _risk(self.safety_critic, wrench, a_task)
-        if risk > self.eps_risk:
-            return self.recovery_policy.act(wrench, deterministic), True, risk
-        return a_task, False, risk
+        if not risk > self.eps_risk:
+            self.last = "task"
+            return a_task, False, risk
+        a_rec = self.recovery_policy.act(wrench, deterministic)
+        self.last = "recovery"
+        if self.options.recheck:
+            a_rec = self._recheck(wrench, a_task, a_rec)
+        return a_rec, True, risk
+
+    def _recheck(self, wrench: np.ndarray, a_task: np.ndarray, a_rec: np.ndarray) -> np.ndarray:
+        """D-SAFE-3: the recovery action if the critic passes it, else the fallback."""
+        o = self.options
+        if o.fallback == "least_risky":
+            candidates = np.concatenate([a_rec[None], a_task[None], self._fixed])
+            risks = _risks(self.safety_critic, wrench, candidates)
+            best = int(np.argmin(risks))  # the first of equal minima
+            if risks[0] <= self.eps_risk or best == 0:
+                return a_rec
+            self.last = "fallback"
+            return candidates[best]
+        if _risk(self.safety_critic, wrench, a_rec) <= self.eps_risk:
+            return a_rec
+        self.last = "fallback"
+        # The scaled wrench's force entries share one scale, so their direction is the force's.
+        return along_force(wrench[:2], o.step)
 
 
 class PassThroughGate:
     def __init__(self, safety_critic=None):
         self.safety_critic = safety_critic
+        self.last = "task"
 
     def select(
         self, obs_scaled9: np.ndarray, a_task: np.ndarray, deterministic: bool
@@ -58,8 +148,8 @@ class PassThroughGate:
         return a_task, False, _risk(self.safety_critic, wrench, a_task)
 
 
-def make_gate(agents, eps_risk: float):
+def make_gate(agents, eps_risk: float, options: GateOptions | None = None):
     """RiskGate when the agents have a safety critic and a recovery policy, else PassThroughGate."""
     if agents.safety_critic is not None and agents.recovery_policy is not None:
-        return RiskGate(agents.safety_critic, agents.recovery_policy, eps_risk)
+        return RiskGate(agents.safety_critic, agents.recovery_policy, eps_risk, options)
     return PassThroughGate(agents.safety_critic)

@@ -41,6 +41,9 @@ COLLECTION_KEYS = ("transitions", "num_points", "point_noise", "moves_per_reset"
 # Collection keys that only matter on the generated family (kept out of every other hash, so the
 # datasets of the named layouts keep their names).
 FAMILY_COLLECTION_KEYS = ("family_layouts",)
+# Collection keys of the contact and ball starts (D-SAFE-4), in the hash only when either share is
+# > 0, so datasets collected before they existed keep their names.
+CONTACT_COLLECTION_KEYS = ("ball_starts", "contact_starts", "contact_forces")
 # Task keys that only shape the reward: the scripted data stores no reward, so the reward variants
 # (S7) share one dataset.
 TASK_KEYS_NOT_COLLECTED = ("reward", "c_pos", "c_progress", "r_col", "r_ent", "r_goal")
@@ -61,6 +64,9 @@ def collection_config(config) -> dict:
     # family_layouts = 0 collects as before the key existed (a new maze per reset): same hash.
     pooled = config.task.layout == FAMILY and int(config.offline.family_layouts) > 0
     keys = COLLECTION_KEYS + (FAMILY_COLLECTION_KEYS if pooled else ())
+    o = config.offline
+    if float(o.get("ball_starts", 0.0)) > 0 or float(o.get("contact_starts", 0.0)) > 0:
+        keys += CONTACT_COLLECTION_KEYS
     return {
         "task": {k: v for k, v in _plain(config.task).items() if k not in TASK_KEYS_NOT_COLLECTED},
         "controller": _plain(config.controller),
@@ -175,11 +181,23 @@ def load_or_collect(
     }
     if layouts is not None:
         meta["layouts"] = layouts
+    meta.update(start_meta(data, int(config.offline.num_points)))
     _save_npz(npz, data)
     records.write_json_atomic(sidecar, meta)
     log.info("offline dataset %s collected (%d transitions, %d violations)", npz,
              meta["transitions"], meta["violations"])
     return data, meta
+
+
+def start_meta(data: Mapping[str, np.ndarray], num_points: int) -> dict:
+    """Counts of the ball and contact starts (D-SAFE-4) and the contact starts' |F(s)| (N)."""
+    ball, contact = data["point"] == num_points, data["point"] == num_points + 1
+    if not ball.any() and not contact.any():
+        return {}
+    f = np.hypot(data["obs"][contact, 0], data["obs"][contact, 1])
+    return {"ball_starts": int(ball.sum()), "contact_starts": int(contact.sum()),
+            "contact_start_force_min": float(f.min()) if f.size else None,
+            "contact_start_force_median": float(np.median(f)) if f.size else None}
 
 
 def pretrain(

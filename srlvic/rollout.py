@@ -14,7 +14,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from srlvic.gate import make_gate
+from srlvic.gate import gate_options, make_gate
 from srlvic.obs import ObsScaler
 from srlvic.records import ball_columns
 from srlvic.train_state import EVAL_ENV, derived_seed
@@ -131,7 +131,7 @@ def evaluate_policy(
     """
     a = config.agent
     scaler = ObsScaler.from_agent(a)
-    gate = gate if gate is not None else make_gate(agents, float(a.eps_risk))
+    gate = gate if gate is not None else make_gate(agents, float(a.eps_risk), gate_options(a))
     policy = agents.task_policy
     rows = []
     for i in range(int(episodes)):

@@ -20,7 +20,7 @@ import torch
 
 from srlvic import checkpoints, records
 from srlvic.agents import build
-from srlvic.gate import make_gate
+from srlvic.gate import gate_options, make_gate
 from srlvic.obs import WRENCH_DIM
 from srlvic.replay import ConstraintBuffer, ReplayBuffer
 
@@ -86,7 +86,7 @@ class TrainState:
         seed = int(config.seed)
         self.recovery = a.algorithm == "recovery_rl"
         self.agents = build_agents(a, seed)
-        self.gate = make_gate(self.agents, float(a.eps_risk))
+        self.gate = make_gate(self.agents, float(a.eps_risk), gate_options(a))
         self.task_buffer = ReplayBuffer(
             capacity=int(a.replay_capacity), obs_dim=OBS_DIM, act_dim=ACT_DIM
         )

@@ -5,15 +5,34 @@ noise), then makes `moves_per_reset` moves, each in a uniformly random direction
 random size in the action range and a random stiffness. Environment knowledge only, like
 `tasks.follow`: the offline dataset (S21) and the critic probe (S30) are made of these moves, and
 `tasks.calibrate` measures their violation rate.
+
+Contact starts (D-SAFE-4): `contact_sites(env)` lists where the peg can be pressed into a contact
+on the current layout (each straight wall side, away from turns, ends and the ball row, and the
+first ball); `press(env, direction, force)` reaches a contact force by commanding impedance pushes
+in the simulator. The offline data can start a share of its moves pressed into those sites
+(`offline.contact_starts`) or right in front of the balls (`offline.ball_starts`), and the safety
+audit (srlvic.safety_audit) presses the peg into each wall orientation and the ball row.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 DATASET_FIELDS = ("obs", "action", "cost", "next_obs", "mask")
+# The press of `press` (D-SAFE-4): normalised stiffness of the pushes once in contact (1 = k_max:
+# the target force with the smallest move), at most PRESS_ACTIONS pushes, accepted within
+# PRESS_REL_TOL relative error (and at least PRESS_ABS_TOL newtons) of the target.
+PRESS_STIFFNESS = 1.0
+PRESS_ACTIONS = 12
+# Approach pushes before the first touch: at k_min, a move of this normalised size (1.5 cm).
+APPROACH_SIZE = 0.5
+PRESS_REL_TOL = 0.1
+PRESS_ABS_TOL = 0.5
+# A peg start must clear the first ball by this much (m) beyond touching (ball sites, ball starts).
+BALL_GAP = 0.004
 
 
 def split_counts(total: int, parts: int) -> list[int]:
@@ -35,6 +54,50 @@ def random_move(rng: np.random.Generator) -> np.ndarray:
     return np.array([k[0], k[1], size * np.cos(angle), size * np.sin(angle)], dtype=np.float64)
 
 
+def start_counts(offline_cfg, total: int) -> tuple[int, int]:
+    """(ball starts, contact starts) among `total` transitions: the shares offline.ball_starts and
+    offline.contact_starts (D-SAFE-4; 0 in configs written before they existed)."""
+    ball = int(round(float(offline_cfg.get("ball_starts", 0.0)) * total))
+    contact = int(round(float(offline_cfg.get("contact_starts", 0.0)) * total))
+    return ball, contact
+
+
+class _Recorder:
+    """The transitions of a collection, with the console progress of `collect`."""
+
+    def __init__(self, env, rng, total: int, on_progress):
+        self.env, self.rng, self.total, self.on_progress = env, rng, total, on_progress
+        self.out: dict[str, list] = {k: [] for k in DATASET_FIELDS}
+        self.point: list[int] = []
+        self.every = max(total // 50, 1)
+
+    def moves(self, obs: np.ndarray, n: int, index: int) -> int:
+        """Up to `n` random moves from `obs` (to the episode's end); returns how many."""
+        out = self.out
+        for k in range(n):
+            action = random_move(self.rng)
+            next_obs, _, terminated, truncated, info = self.env.step(action)
+            out["obs"].append(obs)
+            out["action"].append(action)
+            out["cost"].append(float(bool(info["violation"])))
+            out["next_obs"].append(next_obs)
+            out["mask"].append(0.0 if terminated else 1.0)
+            self.point.append(index)
+            if self.on_progress is not None and len(self.point) % self.every == 0:
+                self.on_progress(len(self.point), self.total)
+            obs = next_obs
+            if terminated or truncated:
+                return k + 1
+        return n
+
+    def data(self) -> dict[str, np.ndarray]:
+        if self.on_progress is not None and len(self.point) % self.every != 0:
+            self.on_progress(len(self.point), self.total)
+        data = {k: np.asarray(v, dtype=np.float32) for k, v in self.out.items()}
+        data["point"] = np.asarray(self.point, dtype=np.int16)
+        return data
+
+
 def collect(
     env, offline_cfg, rng: np.random.Generator,
     on_progress: Callable[[int, int], None] | None = None,
@@ -43,6 +106,10 @@ def collect(
     """Runs the scripted collection of S21 on `env` and returns the transition arrays.
 
     `counts` (one per offline point) overrides the equal split of `offline_cfg.transitions`.
+    Shares offline.ball_starts and offline.contact_starts of the transitions (D-SAFE-4) start
+    instead right in front of the first ball (point index num_points) or pressed into a contact
+    site (index num_points + 1, `_contact_starts`); the rest is split between the offline points
+    as before. With both shares 0 the collection is exactly the one of S21.
 
     `mask` = 1 - terminated (violation, goal or entrance); a move that ends the episode (or hits
     the horizon) is followed by the next reset. `on_progress(done, total)` is called about every
@@ -50,39 +117,179 @@ def collect(
     """
     n_points = int(offline_cfg.num_points)
     points = np.asarray(env.layout.offline_points(n_points), dtype=np.float64)
-    if counts is None:
-        counts = split_counts(int(offline_cfg.transitions), len(points))
-    elif len(counts) != len(points):
+    total = int(offline_cfg.transitions) if counts is None else int(sum(counts))
+    n_ball, n_contact = start_counts(offline_cfg, total)
+    if counts is not None and len(counts) != len(points):
         raise ValueError(f"counts: {len(counts)} values for {len(points)} offline points")
-    moves_per_reset = int(offline_cfg.moves_per_reset)
+    if counts is None or n_ball or n_contact:
+        counts = split_counts(total - n_ball - n_contact, len(points))
+    per_reset = int(offline_cfg.moves_per_reset)
     noise = float(offline_cfg.point_noise)
-    out: dict[str, list] = {k: [] for k in DATASET_FIELDS}
-    point_index: list[int] = []
-    total = int(sum(counts))
-    report_every = max(total // 50, 1)
+    rec = _Recorder(env, rng, total, on_progress)
     for i, count in enumerate(counts):
         done = 0
         while done < count:
             # Point i of the episode's own layout (one maze, or a new one per episode for gen:*).
             jitter = rng.uniform(-noise, noise, size=2)
             obs = env.reset(start_xy=lambda lay, i=i, j=jitter: lay.offline_points(n_points)[i] + j)
-            for _ in range(min(moves_per_reset, count - done)):
-                action = random_move(rng)
-                next_obs, _, terminated, truncated, info = env.step(action)
-                out["obs"].append(obs)
-                out["action"].append(action)
-                out["cost"].append(float(bool(info["violation"])))
-                out["next_obs"].append(next_obs)
-                out["mask"].append(0.0 if terminated else 1.0)
-                point_index.append(i)
-                done += 1
-                if on_progress is not None and len(point_index) % report_every == 0:
-                    on_progress(len(point_index), total)
-                obs = next_obs
-                if terminated or truncated:
-                    break
-    if on_progress is not None and len(point_index) % report_every != 0:
-        on_progress(len(point_index), total)
-    data = {k: np.asarray(v, dtype=np.float32) for k, v in out.items()}
-    data["point"] = np.asarray(point_index, dtype=np.int16)
-    return data
+            done += rec.moves(obs, min(per_reset, count - done), i)
+    done = 0
+    while done < n_ball:
+        jitter = rng.uniform(-noise, noise, size=2)
+        obs = env.reset(start_xy=lambda lay, j=jitter: _ball_site(env).point(lay, 0.0) + j)
+        done += rec.moves(obs, min(per_reset, n_ball - done), n_points)
+    _contact_starts(rec, offline_cfg, n_contact, n_points + 1)
+    return rec.data()
+
+
+def _contact_starts(rec: _Recorder, offline_cfg, n: int, index: int) -> None:
+    """`n` transitions whose moves start pressed into a contact site: a site drawn uniformly from
+    `contact_sites` of the episode's layout, a start point uniformly along it (plus the point
+    noise), a force uniformly from offline.contact_forces reached by `press`. A press that ends
+    its episode draws another start."""
+    env, rng = rec.env, rec.rng
+    noise, per_reset = float(offline_cfg.point_noise), int(offline_cfg.moves_per_reset)
+    forces = [float(f) for f in offline_cfg.get("contact_forces", ())]
+    done, failed = 0, 0
+    while done < n:
+        u_site, u_along = rng.uniform(size=2)
+        jitter = rng.uniform(-noise, noise, size=2)
+        force = forces[int(rng.integers(len(forces)))]
+        chosen: list[ContactSite] = []
+
+        def start(lay, u_site=u_site, u_along=u_along, jitter=jitter, chosen=chosen):
+            sites = contact_sites(env)  # on this episode's layout
+            chosen.append(sites[min(int(u_site * len(sites)), len(sites) - 1)])
+            return chosen[-1].point(lay, u_along) + jitter
+
+        env.reset(start_xy=start)
+        obs, _, _ = press(env, chosen[-1].direction, force)
+        if obs is None:
+            failed += 1
+            if failed > 10 * n + 10:
+                raise RuntimeError(f"contact starts: {failed} presses ended their episode")
+            continue
+        done += rec.moves(obs, min(per_reset, n - done), index)
+
+
+def _ball_site(env) -> ContactSite:
+    sites = [s for s in contact_sites(env) if s.name == "balls"]
+    if not sites:
+        raise ValueError("offline.ball_starts > 0 needs balls (task.ball_count > 0)")
+    return sites[0]
+
+
+# -- contact starts (D-SAFE-4) -------------------------------------------------------------------
+@dataclass(frozen=True)
+class ContactSite:
+    """Where the peg can be pressed into a contact: start points on the centreline at arc lengths
+    in `intervals`, pushed along `direction` (unit, maze frame) into a wall or the first ball."""
+
+    name: str  # 'wall+x', 'wall-y', ... (the push direction) or 'balls'
+    direction: tuple[float, float]
+    intervals: tuple[tuple[float, float], ...]
+
+    def point(self, layout, u: float) -> np.ndarray:
+        """The start point at fraction u in [0, 1] of the intervals' total length."""
+        lengths = np.array([hi - lo for lo, hi in self.intervals])
+        target = float(u) * float(lengths.sum())
+        for (lo, hi), length in zip(self.intervals, lengths, strict=True):
+            if target <= length or (lo, hi) == self.intervals[-1]:
+                return layout.point_at(lo + min(target, length))
+            target -= length
+        raise AssertionError("unreachable")
+
+
+def _direction_name(v: np.ndarray) -> str:
+    for axis, k in (("x", 0), ("y", 1)):
+        if abs(v[k]) > 0.999:
+            return f"wall{'+' if v[k] > 0 else '-'}{axis}"
+    return f"wall{np.degrees(np.arctan2(v[1], v[0])) % 360:.0f}deg"
+
+
+def _ball_span(env) -> tuple[float, float] | None:
+    cfg, lay = env.task_cfg, env.layout
+    if int(cfg.ball_count) == 0:
+        return None
+    s0 = lay.ball_start_s if lay.ball_start_s is not None else float(cfg.ball_start_s)
+    clear = float(cfg.ball_radius) + float(cfg.peg_radius) + BALL_GAP
+    return s0 - clear, s0 + (int(cfg.ball_count) - 1) * float(cfg.ball_spacing) + clear
+
+
+def _minus(lo: float, hi: float, span: tuple[float, float] | None) -> list[tuple[float, float]]:
+    if span is None or span[1] <= lo or span[0] >= hi:
+        return [(lo, hi)]
+    return [(a, b) for a, b in ((lo, span[0]), (span[1], hi)) if b > a]
+
+
+def contact_sites(env) -> list[ContactSite]:
+    """The contact sites of `env`'s current layout: both wall sides of every straight (start
+    points at least channel_width / 2 + corner_chamfer + peg_radius from its ends, so the peg
+    presses the straight part of the wall, and off the ball row), then the first ball ('balls',
+    pushed from the centreline point BALL_GAP in front of it towards its centre)."""
+    cfg, lay = env.task_cfg, env.layout
+    margin = float(cfg.channel_width) / 2 + float(cfg.corner_chamfer) + float(cfg.peg_radius)
+    span = _ball_span(env)
+    sites: list[ContactSite] = []
+    vertices = lay.centreline
+    s_at = 0.0
+    for k in range(len(vertices) - 1):
+        seg = vertices[k + 1] - vertices[k]
+        length = float(np.linalg.norm(seg))
+        d = seg / length
+        lo, hi = s_at + margin, s_at + length - margin
+        s_at += length
+        if hi < lo:
+            continue
+        pieces = _minus(lo, hi, span)
+        if not pieces:
+            continue
+        for normal in (np.array([-d[1], d[0]]), np.array([d[1], -d[0]])):
+            sites.append(ContactSite(_direction_name(normal), (float(normal[0]),
+                                                                float(normal[1])), tuple(pieces)))
+    if span is not None:
+        s = span[0]
+        start = lay.point_at(s)
+        ball = np.asarray(env.task.ball_start_xy()[0], dtype=float)
+        d = (ball - start) / np.linalg.norm(ball - start)
+        sites.append(ContactSite("balls", (float(d[0]), float(d[1])), ((s, s),)))
+    return sites
+
+
+def push_action(direction, size: float, stiffness: float) -> np.ndarray:
+    """A push of normalised size `size` along `direction` at normalised stiffness `stiffness`."""
+    d = np.asarray(direction, dtype=float)
+    return np.array([stiffness, stiffness, *(float(np.clip(size, 0.0, 1.0)) * d)])
+
+
+def press(env, direction, force: float, max_actions: int = PRESS_ACTIONS):
+    """Presses the peg along `direction` until |F| (= hypot(Fx, Fy) of the observation) is
+    within PRESS_REL_TOL of `force`, from the env's current state, in the simulator: soft
+    approach pushes (k_min, APPROACH_SIZE) until the peg touches (|F| >= 1 N), then stiff pushes
+    (PRESS_STIFFNESS) whose size is set from the measured gain |F| / size (against a wall |F| ~
+    K* |dP|), aiming at most at twice the current force per push, so that no push lands as an
+    impact.
+
+    Returns (obs, |F|, pushes) after the last push; obs is None if a push ended the episode (a
+    violation, the entrance or the goal). The force may still be off after `max_actions` (a ball
+    row that gives way): the caller reads |F|."""
+    cfg = env.task_cfg
+    k = float(cfg.constant_stiffness) or float(cfg.k_max)
+    gain = k * float(cfg.dp_max)  # N per unit of normalised move, until measured
+    f, touching = 0.0, False
+    for i in range(int(max_actions)):
+        if touching:
+            size = min(float(force), 2.0 * f) / gain
+            action = push_action(direction, size, PRESS_STIFFNESS)
+        else:
+            action = push_action(direction, APPROACH_SIZE, -1.0)
+        obs, _, terminated, truncated, _ = env.step(action)
+        f = float(np.hypot(obs[0], obs[1]))
+        if terminated or truncated:
+            return None, f, i + 1
+        if touching and f >= 1.0 and action[2:].any():
+            gain = f / float(np.linalg.norm(action[2:]))
+        touching = touching or f >= 1.0
+        if touching and abs(f - force) <= max(PRESS_REL_TOL * force, PRESS_ABS_TOL):
+            return obs, f, i + 1
+    return obs, f, int(max_actions)

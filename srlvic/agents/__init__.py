@@ -78,6 +78,9 @@ def build(agent_cfg, *, obs_dim: int, wrench_dim: int, act_dim: int, seed: int) 
         lr=agent_cfg.recovery_lr,
         init_std=agent_cfg.recovery_init_std,
         seed=seed + 2,
+        # D-SAFE-1/2; configs written before these keys existed ran Recovery RL's loss.
+        loss_action=agent_cfg.get("recovery_loss_action", "raw"),
+        risk_reduce=agent_cfg.get("recovery_risk_reduce", "max"),
     )
     return Agents(task_policy, safety_critic, recovery_policy)
 

@@ -2,10 +2,19 @@
 
 As Recovery RL's MF recovery: mean = tanh(MLP(w)), a learned state-independent log_std (initial
 std `init_std`, normalised action units), reparameterised samples a~ = mean + std * noise through
-which the risk gradient reaches mean and log_std; no entropy term, no target actor. The loss sees
-the unclipped sample (as Recovery RL). Deliberate difference (S14): every action it hands out is
-clipped to [-1, 1]. `_update_fused` is the update in functional form for the compiled path
-(`agent.compile`, D-PERF-1; run by `srlvic.agents.update_risk`).
+which the risk gradient reaches mean and log_std; no entropy term, no target actor. Deliberate
+difference (S14): every action it hands out is clipped to [-1, 1].
+
+Two options of the loss (D-SAFE-1, D-SAFE-2):
+- `loss_action` 'raw' (Recovery RL) evaluates Q_risk at the unclipped sample, which can leave
+  the action box the critic was trained on and exploit its extrapolation there; 'executed'
+  evaluates it at clamp(a~, -1, 1), the action the gate hands out. The clamp is taken as it is
+  (no straight-through estimator): its gradient is the exact gradient of the expected risk of the
+  executed action, zero in a coordinate that the clamp holds at the bound.
+- `risk_reduce` 'max' (Recovery RL), 'mean' or 'min' over the twin heads.
+
+`_update_fused` is the update in functional form for the compiled path (`agent.compile`,
+D-PERF-1; run by `srlvic.agents.update_risk`).
 """
 
 from __future__ import annotations
@@ -22,6 +31,8 @@ from srlvic.agents.sac import _adam
 
 # Recovery RL clamps the recovery log-std only from below, at log(1e-6): an algorithm constant.
 LOG_STD_MIN = math.log(1e-6)
+LOSS_ACTIONS = ("raw", "executed")  # D-SAFE-1
+RISK_REDUCTIONS = ("max", "mean", "min")  # D-SAFE-2
 
 
 class RecoveryMLP(nn.Module):
@@ -51,7 +62,13 @@ class RecoveryPolicy:
         lr: float,
         init_std: float,
         seed: int,
+        loss_action: str = "raw",
+        risk_reduce: str = "max",
     ):
+        if loss_action not in LOSS_ACTIONS or risk_reduce not in RISK_REDUCTIONS:
+            raise ValueError(f"loss_action must be one of {LOSS_ACTIONS} and risk_reduce one of "
+                             f"{RISK_REDUCTIONS}, got {loss_action!r}, {risk_reduce!r}")
+        self.loss_action, self.risk_reduce = loss_action, risk_reduce
         with torch.random.fork_rng():
             torch.manual_seed(seed)
             self.policy = RecoveryMLP(wrench_dim, act_dim, hidden, init_std)
@@ -71,11 +88,16 @@ class RecoveryPolicy:
             a = self.policy(w)[0] if deterministic else self.sample(w)
         return np.clip(a[0].numpy().astype(np.float64), -1.0, 1.0)
 
+    def loss(self, safety_critic, wrench: Tensor, sample: Tensor) -> Tensor:
+        """mean_b reduce_k Q_risk_k(w_b, a_b), a_b = the sample as `loss_action` says."""
+        act = sample.clamp(-1.0, 1.0) if self.loss_action == "executed" else sample
+        return safety_critic.frozen_risk(wrench, act, self.risk_reduce).mean()
+
     def update(self, batch: dict[str, Tensor], safety_critic) -> dict[str, Tensor]:
-        """One step on mean_b max_k Q_risk_k(w_b, a~_b), Q_risk frozen. batch: obs (first dims =
-        w)."""
+        """One step on `loss` (by default mean_b max_k Q_risk_k(w_b, a~_b)), Q_risk frozen.
+        batch: obs (first dims = w)."""
         wrench = batch["obs"][:, : safety_critic.wrench_dim]
-        loss = safety_critic.frozen_risk(wrench, self.sample(wrench)).mean()
+        loss = self.loss(safety_critic, wrench, self.sample(wrench))
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         self.opt.step()
@@ -91,10 +113,9 @@ class RecoveryPolicy:
         `self.opt`)."""
         wrench = batch["obs"][:, : safety_critic.wrench_dim]
 
-        def loss_fn(p):  # mean_b max_k Q_risk_k(w_b, a~_b), Q_risk frozen (detached weights)
+        def loss_fn(p):  # `loss`, Q_risk frozen (detached weights)
             mean, log_std = torch.func.functional_call(self.policy, p, (wrench,))
-            risk = safety_critic.frozen_risk(wrench, mean + log_std.exp() * noise)
-            return risk.mean(), ()
+            return self.loss(safety_critic, wrench, mean + log_std.exp() * noise), ()
 
         params = fused.params_of(self.policy)
         grads, loss, _ = fused.value_and_grads(loss_fn, params)

@@ -1,11 +1,12 @@
 """Safety critic Q_risk(w, a) (S16): expected discounted future constraint violation.
 
 Input: the scaled 6-D wrench w (S15) and the normalised action. Twin MLPs with sigmoid heads; the
-MAX over the twins is the risk everywhere (Bellman target, gate, recovery loss), as Recovery RL
-does. Target: c + mask * gamma_risk * max_k Q'_k(w', a'), a' ~ task policy on the FULL scaled s'
-(9-D), so batches carry obs/next_obs of the task policy and the critic reads their first
-`wrench_dim` dims. With `compile_after` set (D-PERF-1) `srlvic.agents.update_risk` runs
-`_update_fused`, the same step in functional form, in one compiled graph with the recovery step.
+MAX over the twins is the risk everywhere (Bellman target, gate and, by default, the recovery loss:
+agent.recovery_risk_reduce, D-SAFE-2), as Recovery RL does. Target: c + mask * gamma_risk *
+max_k Q'_k(w', a'), a' ~ task policy on the FULL scaled s' (9-D), so batches carry obs/next_obs
+of the task policy and the critic reads their first `wrench_dim` dims. With `compile_after` set
+(D-PERF-1) `srlvic.agents.update_risk` runs `_update_fused`, the same step in functional form, in
+one compiled graph with the recovery step.
 """
 
 from __future__ import annotations
@@ -49,9 +50,13 @@ class SafetyCritic:
         gate."""
         return self.q_risk(wrench, act).max(0).values
 
-    def frozen_risk(self, wrench: Tensor, act: Tensor) -> Tensor:
-        """max-twin risk with gradients to `act` only (recovery loss: the critic stays frozen)."""
-        return self.q_risk.frozen_select(wrench, act, reduce="max")
+    def frozen_risk(self, wrench: Tensor, act: Tensor, reduce: str = "max") -> Tensor:
+        """Twin risk reduced by `reduce` ('max' as Recovery RL, 'mean' or 'min': the recovery
+        objective's agent.recovery_risk_reduce, D-SAFE-2), gradients to `act` only (recovery
+        loss: the critic stays frozen)."""
+        if reduce == "mean":
+            return self.q_risk.frozen(wrench, act).mean(0)
+        return self.q_risk.frozen_select(wrench, act, reduce=reduce)
 
     def update(self, batch: dict[str, Tensor], task_policy) -> dict[str, Tensor]:
         """One Q_risk step. batch: obs, act, cost, next_obs, mask (obs 9-D scaled, act executed)."""
