@@ -1,5 +1,6 @@
 """Safety-layer audit (D-SAFE-5): `python -m srlvic.safety_audit --run=TRIAL [--states=N]
-[--grid=G] [--forces=5,10,15,20] [--out=DIR] [--overwrite]` on a finished Recovery RL trial.
+[--grid=G] [--forces=5,10,15,20] [--out=DIR] [--overwrite] [--gate_recheck=on|off]
+[--gate_fallback=least_risky|along_force]` on a finished Recovery RL trial.
 
 States, each a full simulator state (tasks.snapshot):
 - `records`: N states of the trial's own training episodes in steps.csv (complete episodes only),
@@ -303,8 +304,11 @@ def _config_flat(config) -> dict[str, Any]:
 
 
 def audit_run(run: str, n_states: int, grid: int, forces: Sequence[float], out: str | None,
-              overwrite: bool = False) -> tuple[Path, dict[str, Any]]:
-    """Audits a finished trial and writes the outputs; returns (out dir, summary)."""
+              overwrite: bool = False, gate: dict[str, Any] | None = None
+              ) -> tuple[Path, dict[str, Any]]:
+    """Audits a finished trial and writes the outputs; returns (out dir, summary). `gate`
+    overrides the trial's agent.gate_* keys for the audit's `gate` actions (what a re-check
+    would have done with this trial's critic and recovery policy)."""
     from srlvic import train_state
     from srlvic.identity import load_trial
 
@@ -313,6 +317,8 @@ def audit_run(run: str, n_states: int, grid: int, forces: Sequence[float], out: 
     check_writable_dir(str(out_dir), "--out")
     refuse_existing(str(out_dir / ROWS_CSV), overwrite)
     config, agents = load_trial(run)
+    with config.unlocked():
+        config.agent.update(gate or {})
     if agents.safety_critic is None or agents.recovery_policy is None:
         raise LaunchError(f"--run={run}: config.agent.algorithm={config.agent.algorithm!r} has "
                           "no safety layer to audit")
@@ -365,6 +371,10 @@ def _define_flags() -> None:
     flags.DEFINE_string("forces", "5,10,15,20", "Contact forces (N) of the pressed states.")
     flags.DEFINE_string("out", None, f"Output directory (default TRIAL/{safety.AUDIT_DIR}).")
     flags.DEFINE_boolean("overwrite", False, "Replace an existing audit in --out.")
+    flags.DEFINE_enum("gate_recheck", None, ["on", "off"],
+                      "Audit the gate with agent.gate_recheck on/off (default: the trial's).")
+    flags.DEFINE_enum("gate_fallback", None, ["least_risky", "along_force"],
+                      "Audit the gate with this agent.gate_fallback (default: the trial's).")
 
 
 def main(argv: Sequence[str]) -> None:
@@ -374,8 +384,11 @@ def main(argv: Sequence[str]) -> None:
 
     def work() -> str:
         forces = parse_forces(FLAGS.forces)
+        gate = {} if FLAGS.gate_recheck is None else {"gate_recheck": FLAGS.gate_recheck == "on"}
+        if FLAGS.gate_fallback is not None:
+            gate["gate_fallback"] = FLAGS.gate_fallback
         out, summary = audit_run(FLAGS.run, FLAGS.states, FLAGS.grid, forces, FLAGS.out,
-                                 FLAGS.overwrite)
+                                 FLAGS.overwrite, gate)
         f = summary["flat"]
         return (f"{out}: {f['audit_actions']} actions from {f['states_records']} record and "
                 f"{f['states_contact']} contact states; AUC {f['auc_audit']:.3f}; in-contact "

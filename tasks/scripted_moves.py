@@ -136,7 +136,7 @@ def collect(
     done = 0
     while done < n_ball:
         jitter = rng.uniform(-noise, noise, size=2)
-        obs = env.reset(start_xy=lambda lay, j=jitter: _ball_site(env).point(lay, 0.0) + j)
+        obs = env.reset(start_xy=lambda lay, j=jitter: _ball_site(env).jittered(lay, 0.0, j))
         done += rec.moves(obs, min(per_reset, n_ball - done), n_points)
     _contact_starts(rec, offline_cfg, n_contact, n_points + 1)
     return rec.data()
@@ -146,7 +146,8 @@ def _contact_starts(rec: _Recorder, offline_cfg, n: int, index: int) -> None:
     """`n` transitions whose moves start pressed into a contact site: a site drawn uniformly from
     `contact_sites` of the episode's layout, a start point uniformly along it (plus the point
     noise), a force uniformly from offline.contact_forces reached by `press`. A press that ends
-    its episode draws another start."""
+    its episode or leaves the peg out of contact (a ball row that gave way) draws another
+    start."""
     env, rng = rec.env, rec.rng
     noise, per_reset = float(offline_cfg.point_noise), int(offline_cfg.moves_per_reset)
     forces = [float(f) for f in offline_cfg.get("contact_forces", ())]
@@ -160,11 +161,11 @@ def _contact_starts(rec: _Recorder, offline_cfg, n: int, index: int) -> None:
         def start(lay, u_site=u_site, u_along=u_along, jitter=jitter, chosen=chosen):
             sites = contact_sites(env)  # on this episode's layout
             chosen.append(sites[min(int(u_site * len(sites)), len(sites) - 1)])
-            return chosen[-1].point(lay, u_along) + jitter
+            return chosen[-1].jittered(lay, u_along, jitter)
 
         env.reset(start_xy=start)
-        obs, _, _ = press(env, chosen[-1].direction, force)
-        if obs is None:
+        obs, f, _ = press(env, chosen[-1].direction, force)
+        if obs is None or f < 1.0:  # the press ended the episode, or lost the contact
             failed += 1
             if failed > 10 * n + 10:
                 raise RuntimeError(f"contact starts: {failed} presses ended their episode")
@@ -199,6 +200,26 @@ class ContactSite:
             target -= length
         raise AssertionError("unreachable")
 
+    def jittered(self, layout, u: float, jitter: np.ndarray) -> np.ndarray:
+        """`point` plus the uniform point noise `jitter` (2,). At the ball the start only backs
+        away along the centreline by |jitter[0]| (the peg there sits close to the ball and to the
+        turn's chamfer, so a sideways or forward jitter would start it in collision)."""
+        if self.name != "balls":
+            return self.point(layout, u) + jitter
+        return layout.point_at(self.intervals[0][0] - abs(float(jitter[0])))
+
+
+def wall_clearance(layout, xy, radius: float) -> float:
+    """The gap (m) between a disc of `radius` at `xy` and the nearest wall box of `layout`."""
+    gaps = []
+    for w in layout.walls:
+        c, s = np.cos(w.yaw), np.sin(w.yaw)
+        rel = np.asarray(xy, dtype=float) - np.asarray(w.center)
+        local = np.abs([c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1]])
+        q = local - (w.half_length, w.half_thickness)
+        gaps.append(float(np.linalg.norm(np.maximum(q, 0.0)) + min(max(q[0], q[1]), 0.0)))
+    return min(gaps) - float(radius)
+
 
 def _direction_name(v: np.ndarray) -> str:
     for axis, k in (("x", 0), ("y", 1)):
@@ -225,8 +246,9 @@ def _minus(lo: float, hi: float, span: tuple[float, float] | None) -> list[tuple
 def contact_sites(env) -> list[ContactSite]:
     """The contact sites of `env`'s current layout: both wall sides of every straight (start
     points at least channel_width / 2 + corner_chamfer + peg_radius from its ends, so the peg
-    presses the straight part of the wall, and off the ball row), then the first ball ('balls',
-    pushed from the centreline point BALL_GAP in front of it towards its centre)."""
+    presses the straight part of the wall, and off the ball row), then the first ball ('balls':
+    the last centreline point before it, in 1 mm steps, whose peg clears the ball by at least
+    BALL_GAP and the walls by BALL_GAP / 2, pushed towards the ball's centre)."""
     cfg, lay = env.task_cfg, env.layout
     margin = float(cfg.channel_width) / 2 + float(cfg.corner_chamfer) + float(cfg.peg_radius)
     span = _ball_span(env)
@@ -248,10 +270,13 @@ def contact_sites(env) -> list[ContactSite]:
             sites.append(ContactSite(_direction_name(normal), (float(normal[0]),
                                                                 float(normal[1])), tuple(pieces)))
     if span is not None:
-        s = span[0]
-        start = lay.point_at(s)
         ball = np.asarray(env.task.ball_start_xy()[0], dtype=float)
-        d = (ball - start) / np.linalg.norm(ball - start)
+        touch = float(cfg.ball_radius) + float(cfg.peg_radius)
+        s = span[0] + BALL_GAP
+        while s > 0 and (np.linalg.norm(lay.point_at(s) - ball) < touch + BALL_GAP
+                         or wall_clearance(lay, lay.point_at(s), cfg.peg_radius) < BALL_GAP / 2):
+            s -= 0.001
+        d = (ball - lay.point_at(s)) / np.linalg.norm(ball - lay.point_at(s))
         sites.append(ContactSite("balls", (float(d[0]), float(d[1])), ((s, s),)))
     return sites
 

@@ -68,3 +68,93 @@ def test_make_gate():
     assert isinstance(make_gate(Agents(), 0.7), RiskGate)
     Agents.recovery_policy = None
     assert isinstance(make_gate(Agents(), 0.7), PassThroughGate)
+
+
+# -- the re-check (D-SAFE-3), on the real critic and recovery policy -----------------------------
+def _real(seed=0):
+    from srlvic.agents.recovery import RecoveryPolicy
+    from srlvic.agents.safety_critic import SafetyCritic
+
+    critic = SafetyCritic(6, 4, hidden=16, lr=1e-3, gamma_risk=0.65, tau_risk=0.1, seed=seed)
+    return critic, RecoveryPolicy(6, 4, hidden=16, lr=1e-3, init_std=0.1, seed=seed)
+
+
+def _risks(critic, obs, actions):
+    with torch.no_grad():
+        w = torch.as_tensor(obs[:6], dtype=torch.float32).expand(len(actions), -1)
+        return critic.risk(w, torch.as_tensor(np.asarray(actions), dtype=torch.float32)).numpy()
+
+
+def test_fixed_candidates():
+    from srlvic.gate import fixed_candidates
+
+    c = fixed_candidates(16, 0.3)
+    assert c.shape == (14, 4) and np.array_equal(c[0], [-1.0, -1.0, 0.0, 0.0])  # hold still
+    assert np.allclose(np.hypot(c[1:, 2], c[1:, 3]), 0.3) and np.all(c[:, :2] == -1.0)
+    assert fixed_candidates(2, 0.3).shape == (0, 4) and fixed_candidates(3, 0.3).shape == (1, 4)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_least_risky_fallback_never_executes_a_riskier_candidate(seed):
+    from srlvic.gate import GateOptions, fixed_candidates
+
+    critic, rec = _real(seed)
+    rng = np.random.default_rng(seed)
+    fallbacks = 0
+    for _ in range(50):
+        obs = rng.normal(size=9).astype(np.float32) * 3
+        a_task = rng.uniform(-1, 1, size=4)
+        a_rec = rec.act(obs[:6], True)
+        cands = np.concatenate([a_rec[None], a_task[None], fixed_candidates(16, 0.3)])
+        risks = _risks(critic, obs, cands)
+        # eps between the candidates' risks, so that the gate fires and the re-check matters
+        eps = float(np.quantile(risks, 0.4))
+        if not risks[1] > eps:
+            continue
+        gate = RiskGate(critic, rec, eps, GateOptions(recheck=True, fallback="least_risky"))
+        a, recovered, risk = gate.select(obs, a_task, True)
+        got = float(_risks(critic, obs, [a])[0])
+        assert recovered and risk == pytest.approx(float(risks[1]), abs=1e-6)
+        if risks[0] <= eps:  # the recovery action passes its re-check
+            assert np.array_equal(a, a_rec) and gate.last == "recovery"
+        else:  # never above eps when a candidate at or below it exists: the least risky
+            assert got == pytest.approx(float(risks.min()), abs=1e-6) and got <= eps
+            assert gate.last == "fallback"
+            fallbacks += 1
+        off = RiskGate(critic, rec, eps)  # Recovery RL: no re-check
+        assert np.array_equal(off.select(obs, a_task, True)[0], a_rec)
+    assert fallbacks > 0
+
+
+def test_along_force_fallback_moves_with_the_measured_force():
+    from srlvic.gate import GateOptions
+
+    critic, rec = _real()
+    obs = np.zeros(9, dtype=np.float32)
+    obs[:2] = [-1.5, 0.5]  # scaled force on the peg: pressed by a wall on its -x / +y side
+    a_task = np.array([1.0, 1.0, -1.0, 0.3])
+    risks = _risks(critic, obs, [rec.act(obs[:6], True), a_task])
+    eps = float(min(risks)) - 1e-3  # both the task and the recovery action are too risky
+    gate = RiskGate(critic, rec, eps, GateOptions(recheck=True, fallback="along_force", step=0.3))
+    a, recovered, _ = gate.select(obs, a_task, True)
+    assert recovered and gate.last == "fallback"
+    assert np.allclose(a, [-1.0, -1.0, *(0.3 * np.array([-1.5, 0.5]) / np.hypot(1.5, 0.5))])
+    obs[:6] = 0.0  # no measured force: hold still
+    eps = float(min(_risks(critic, obs, [rec.act(obs[:6], True), a_task]))) - 1e-3
+    gate = RiskGate(critic, rec, eps, GateOptions(recheck=True, fallback="along_force"))
+    assert np.array_equal(gate.select(obs, a_task, True)[0], [-1.0, -1.0, 0.0, 0.0])
+
+
+def test_gate_options_of_a_config():
+    from experiments.base import agent_config
+    from srlvic.gate import GateOptions, gate_options
+
+    a = agent_config()
+    assert gate_options(a) == GateOptions() and not gate_options(a).recheck
+    a.gate_recheck, a.gate_fallback, a.gate_candidates = True, "along_force", 5
+    assert gate_options(a) == GateOptions(True, "along_force", 5, a.gate_fallback_step)
+    for k in ("gate_recheck", "gate_fallback", "gate_candidates", "gate_fallback_step"):
+        del a[k]  # a config.json from before the keys: Recovery RL's gate
+    assert gate_options(a) == GateOptions()
+    with pytest.raises(ValueError, match="fallback"):
+        RiskGate(StubCritic(0.1), StubRecovery(), 0.7, GateOptions(fallback="nearest"))
