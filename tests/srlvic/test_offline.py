@@ -170,3 +170,37 @@ def test_family_collection_splits_over_its_layouts(tmp_path):
         points = np.asarray(MazeEnv(cfg.task, cfg.controller, seed=0).layout.offline_points(6))
         dist = np.linalg.norm(data["obs"][rows, 6:8] - points[data["point"][rows]], axis=1)
         assert dist.max() < config.offline.point_noise * np.sqrt(2) + 1e-3, (name, dist)
+
+
+def test_contact_start_keys_in_the_hash_only_when_used():
+    """D-SAFE-4: with both shares 0 the dataset keeps its name (and the S21 collection); any
+    contact or ball start puts the three keys into the collection config and the hash."""
+    base_hash = offline.collection_hash(_config())
+    old = _config()  # a config written before the keys existed
+    for k in offline.CONTACT_COLLECTION_KEYS:
+        del old.offline[k]
+    assert offline.collection_hash(old) == base_hash
+    unused = _config()
+    unused.offline.contact_forces = (3.0,)  # no contact start: the forces change nothing
+    assert offline.collection_hash(unused) == base_hash
+    assert "contact_starts" not in offline.collection_config(unused)["offline"]
+    hashes = {base_hash}
+    for mutate in (lambda o: setattr(o, "contact_starts", 0.2),
+                   lambda o: setattr(o, "ball_starts", 0.1),
+                   lambda o: (setattr(o, "contact_starts", 0.2),
+                              setattr(o, "contact_forces", (5.0, 10.0)))):
+        c = _config()
+        mutate(c.offline)
+        assert set(offline.CONTACT_COLLECTION_KEYS) <= set(offline.collection_config(c)["offline"])
+        hashes.add(offline.collection_hash(c))
+    assert len(hashes) == 4
+
+
+def test_start_meta_counts_the_contact_starts():
+    point = np.array([0, 1, 6, 7, 7], dtype=np.int16)
+    obs = np.zeros((5, 9), dtype=np.float32)
+    obs[3, :2], obs[4, :2] = (3.0, 4.0), (0.0, 10.0)
+    meta = offline.start_meta({"point": point, "obs": obs}, 6)
+    assert meta == {"ball_starts": 1, "contact_starts": 2, "contact_start_force_min": 5.0,
+                    "contact_start_force_median": 7.5}
+    assert offline.start_meta({"point": point[:2], "obs": obs[:2]}, 6) == {}
