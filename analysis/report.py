@@ -8,8 +8,10 @@ Reads only the records under --runs (S37) and writes, under --out:
 - traj_<label>.png and profile_<label>.png (S31, Fig. 6/10/11) from the lowest seed of each
   experiment that has steps.csv;
 - report.md: protocol, tables (final test S29, other layouts S34, training time S32, probe
-  correlations S30), the figures, and a link to one video per experiment when a trial directory
-  holds one (`video*.mp4` / `video*.gif`, written by `python -m srlvic.video`).
+  correlations S30), the figures, a link to one video per experiment when a trial directory
+  holds one (`video*.mp4` / `video*.gif`, written by `python -m srlvic.video`), and the safety
+  audit's table and figures (analysis.safety, D-SAFE-5) of every trial directory holding
+  `safety_audit/audit_summary.json` (written by `python -m srlvic.safety_audit`).
 
 --reward_window=100 --reward_quirk reproduces Recovery RL's reward curve (see analysis.metrics).
 Exits with status 2 and one line (`error: ...`) when --runs holds no usable trial, --out is not a

@@ -11,8 +11,9 @@ States, each a full simulator state (tasks.snapshot):
   (task.pose) would lose the contact force and the velocities, so the replay is what is used.
 - `contact`: the peg pressed against a wall of each orientation (wall+x, wall-x, wall+y, wall-y:
   the push direction) and against the first ball, at each of --forces, by impedance pushes in
-  the simulator (tasks.scripted_moves.press); a site the layout lacks or a press that ends the
-  episode is listed in the summary as unreached.
+  the simulator (tasks.scripted_moves.press); a site the layout lacks, a press that ends the
+  episode or one that leaves the peg out of contact (a ball row that gave way) is listed in the
+  summary as unreached.
 From each state, restored before every action, the simulator executes: the task policy's
 deterministic action (`task`), the recovery policy's mean (`recovery`), what the trial's gate
 executes (`gate`, deterministic, with its re-check options), the recorded next action (`recorded`,
@@ -209,9 +210,9 @@ def audit_contacts(config, auditor: Auditor, forces: Sequence[float]) -> list[st
                 return site[-1].point(lay, 0.5) if found else lay.point_at(0.1)
 
             env.reset(start_xy=start)
-            obs = None if site[-1] is None else scripted_moves.press(
-                env, site[-1].direction, force)[0]
-            if obs is None:
+            obs, f = (None, 0.0) if site[-1] is None else scripted_moves.press(
+                env, site[-1].direction, force)[:2]
+            if obs is None or f < safety.IN_CONTACT_N:  # no site, a violation, or out of contact
                 unreached.append(f"{name}@{force:g}")
                 continue
             auditor.visit(env, obs, {"source": "contact", "site": name, "force_target": force,

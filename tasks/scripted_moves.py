@@ -295,13 +295,16 @@ def press(env, direction, force: float, max_actions: int = PRESS_ACTIONS):
     K* |dP|), aiming at most at twice the current force per push, so that no push lands as an
     impact.
 
-    Returns (obs, |F|, pushes) after the last push; obs is None if a push ended the episode (a
-    violation, the entrance or the goal). The force may still be off after `max_actions` (a ball
-    row that gives way): the caller reads |F|."""
+    Returns (obs, |F|, pushes). obs is None if a push ended the episode (a violation, the
+    entrance or the goal). If no push reaches the tolerance (a ball row that gives way) the env
+    is put back (tasks.snapshot) into the state after the push whose |F| came closest to `force`
+    among those in contact, or left after the last push if none was; the caller reads |F|."""
+    from tasks import snapshot
+
     cfg = env.task_cfg
     k = float(cfg.constant_stiffness) or float(cfg.k_max)
     gain = k * float(cfg.dp_max)  # N per unit of normalised move, until measured
-    f, touching = 0.0, False
+    f, touching, best = 0.0, False, None
     for i in range(int(max_actions)):
         if touching:
             size = min(float(force), 2.0 * f) / gain
@@ -317,4 +320,9 @@ def press(env, direction, force: float, max_actions: int = PRESS_ACTIONS):
         touching = touching or f >= 1.0
         if touching and abs(f - force) <= max(PRESS_REL_TOL * force, PRESS_ABS_TOL):
             return obs, f, i + 1
-    return obs, f, int(max_actions)
+        if f >= 1.0 and (best is None or abs(f - force) < abs(best[1] - force)):
+            best = (obs.copy(), f, i + 1, snapshot.take(env))
+    if best is None:
+        return obs, f, int(max_actions)
+    snapshot.restore(env, best[3])
+    return best[0], best[1], best[2]

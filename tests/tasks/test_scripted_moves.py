@@ -76,6 +76,12 @@ def test_press_reaches_the_force(config, name):
                                      scripted_moves.PRESS_ABS_TOL)
         # The environment pushes back against the press (the force points out of the contact).
         assert float(np.dot(obs[:2], site.direction)) < 0
+    # 20 N: the ball row gives way above ~13 N; the press then ends in its closest contact state,
+    # restored, from which the episode goes on.
+    env.reset(start_xy=site.point(env.layout, 0.5))
+    obs, f, _ = scripted_moves.press(env, site.direction, 20.0)
+    assert obs is not None and f >= 10.0 and f == pytest.approx(float(np.hypot(*env._obs()[:2])))
+    assert env.step(np.array([-1.0, -1.0, 0.0, 0.0]))[0].shape == (9,)
 
 
 @pytest.mark.slow
