@@ -8,8 +8,10 @@ Reads only the records under --runs (S37) and writes, under --out:
 - traj_<label>.png and profile_<label>.png (S31, Fig. 6/10/11) from the lowest seed of each
   experiment that has steps.csv;
 - report.md: protocol, tables (final test S29, other layouts S34, training time S32, probe
-  correlations S30), the figures, and a link to one video per experiment when a trial directory
-  holds one (`video*.mp4` / `video*.gif`, written by `python -m srlvic.video`).
+  correlations S30), the figures, a link to one video per experiment when a trial directory
+  holds one (`video*.mp4` / `video*.gif`, written by `python -m srlvic.video`), and the safety
+  audit's table and figures (analysis.safety, D-SAFE-5) of every trial directory holding
+  `safety_audit/audit_summary.json` (written by `python -m srlvic.safety_audit`).
 
 --reward_window=100 --reward_quirk reproduces Recovery RL's reward curve (see analysis.metrics).
 Exits with status 2 and one line (`error: ...`) when --runs holds no usable trial, --out is not a
@@ -28,7 +30,7 @@ from typing import Any
 import pandas as pd
 from absl import app, flags
 
-from analysis import figures, findings, generalisation, metrics
+from analysis import figures, findings, generalisation, metrics, safety
 from analysis.clihelp import help_exits_zero
 from analysis.load import Runs, config_value, load_runs
 from analysis.profiles import profiles
@@ -300,6 +302,8 @@ def build_report(runs_dir: str | Path, out_dir: str | Path, reward_quirk: bool =
     md.extend(generalisation.report_section(runs_dir, out))  # when the runs hold such records
     md += _findings_section(runs)
     md += _probe_section(runs, out)
+    md += safety.report_section([(runs.label_of(t), t.seed, t.path) for t in runs.trials], out,
+                                markdown_table)  # trials with a safety audit (D-SAFE-5)
     md += _trajectory_section(runs, out, labels, episodes_for_traj, traj_every)
     md += _video_section(runs, out, labels)
     path = out / "report.md"

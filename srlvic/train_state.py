@@ -20,7 +20,7 @@ import torch
 
 from srlvic import checkpoints, records
 from srlvic.agents import build
-from srlvic.gate import make_gate
+from srlvic.gate import gate_options, make_gate
 from srlvic.obs import WRENCH_DIM
 from srlvic.replay import ConstraintBuffer, MixedReplayBuffer, ReplayBuffer
 
@@ -87,7 +87,7 @@ class TrainState:
         seed = int(config.seed)
         self.recovery = a.algorithm == "recovery_rl"
         self.agents = build_agents(a, seed)
-        self.gate = make_gate(self.agents, float(a.eps_risk))
+        self.gate = make_gate(self.agents, float(a.eps_risk), gate_options(a))
         # D-LEARN-1: with agent.offline_task_fraction > 0 the task batches mix in the offline data.
         fraction = float(a.get("offline_task_fraction", 0.0))
         self.task_buffer = (
