@@ -14,12 +14,27 @@ import json
 import math
 import os
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import ml_collections
 
 from srlvic import config_safety
+from srlvic.checks import (  # noqa: F401  the rule builders, re-exported
+    Check,
+    _is_int,
+    _is_number,
+    boolean,
+    closed_interval,
+    negative,
+    non_negative,
+    non_negative_int,
+    number_tuple,
+    one_of,
+    open_interval,
+    positive,
+    positive_int,
+)
 
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 
@@ -43,59 +58,6 @@ def available_layouts() -> list[str]:
     return sorted(f[:-5] for f in os.listdir(directory) if f.endswith(".json"))
 
 
-# A check returns None if the value is fine, else the text "must be ..." describing what is allowed.
-Check = Callable[[Any], "str | None"]
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _is_int(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
-def open_interval(lo: float, hi: float) -> Check:
-    return lambda v: None if _is_number(v) and lo < v < hi else f"must be in ({lo:g}, {hi:g})"
-
-
-def closed_interval(lo: float, hi: float) -> Check:
-    return lambda v: None if _is_number(v) and lo <= v <= hi else f"must be in [{lo:g}, {hi:g}]"
-
-
-def positive(v: Any) -> str | None:
-    return None if _is_number(v) and v > 0 else "must be a number > 0"
-
-
-def non_negative(v: Any) -> str | None:
-    return None if _is_number(v) and v >= 0 else "must be a number >= 0"
-
-
-def negative(v: Any) -> str | None:
-    return None if _is_number(v) and v < 0 else "must be a number < 0"
-
-
-def positive_int(v: Any) -> str | None:
-    return None if _is_int(v) and v >= 1 else "must be an integer >= 1"
-
-
-def non_negative_int(v: Any) -> str | None:
-    return None if _is_int(v) and v >= 0 else "must be an integer >= 0"
-
-
-def boolean(v: Any) -> str | None:
-    return None if isinstance(v, bool) else "must be True or False"
-
-
-def one_of(*allowed: Any) -> Check:
-    text = "must be one of " + ", ".join(repr(a) for a in allowed)
-    return lambda v: None if v in allowed else text
-
-
-def number_tuple(n: int, check: Check) -> Check:
-    text = f"must be a tuple of {n} numbers; each {check(float('nan'))}"
-    return lambda v: text if not isinstance(v, (tuple, list)) or len(v) != n or any(
-        check(x) for x in v) else None
 
 
 def _check_layout_file(flat: dict[str, Any]) -> None:

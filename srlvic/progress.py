@@ -11,9 +11,11 @@ budget that ends training gets a line. A queued trial of a pool has no bar until
 
 from __future__ import annotations
 
+import json
+import os
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import ml_collections
@@ -228,3 +230,32 @@ def summary_line(result: dict[str, Any] | BaseException, path: str) -> str:
     if text is not None:
         parts.append(f"time {text}")
     return "; ".join(parts)
+
+
+def _done_summary(path: str) -> dict[str, Any] | None:
+    try:
+        with open(os.path.join(path, "DONE")) as f:
+            return json.load(f)
+    except (OSError, ValueError):
+        return None
+
+
+def summary_table(trials: Sequence[tuple[ml_collections.ConfigDict, str, str]]) -> str:
+    """One line per experiment: finished seeds, cumulative S and V, (S+1)/(V+1), final test."""
+    rows: dict[str, list[dict[str, Any]]] = {}
+    for cfg, path, _ in trials:
+        rows.setdefault(cfg.name, []).append(_done_summary(path) or {})
+    head = (f"{'experiment':<34} {'seeds':>5} {'succ':>6} {'viol':>6} {'(S+1)/(V+1)':>11} "
+            f"{'test succ':>10} {'test viol':>9}")
+    lines = [head, "-" * len(head)]
+    for name, done in rows.items():
+        fin = [d for d in done if d]
+        s = sum(int(d.get("successes", 0)) for d in fin)
+        v = sum(int(d.get("violations", 0)) for d in fin)
+        tests = [d.get("final_test") or {} for d in fin]
+        t_n = sum(int(t.get("episodes", 0)) for t in tests)
+        t_s = sum(int(t.get("successes", 0)) for t in tests)
+        t_v = sum(int(t.get("violations", 0)) for t in tests)
+        lines.append(f"{name:<34} {len(fin):>2}/{len(done):<2} {s:>6} {v:>6} "
+                     f"{(s + 1) / (v + 1):>11.3f} {f'{t_s}/{t_n}':>10} {t_v:>9}")
+    return "\n".join(lines)
