@@ -164,6 +164,9 @@ def _resolve(argv: Sequence[str]):
         raise LaunchError(str(e)) from None
     except ValueError as e:  # a broken scenario file
         raise LaunchError(str(e)) from None
+    # D-REPRO-1: before anything here loads torch (the checks below do); pool and submitit
+    # workers inherit the environment.
+    numerics.set_env(config.agent)
     seeds = parse_seeds(FLAGS.seeds) if FLAGS.seeds is not None else [int(config.seed)]
     trials = []
     for seed in seeds:
@@ -197,8 +200,6 @@ def main(argv: Sequence[str]) -> None:
     if not to_run:
         return
     interrupt.install()  # one SIGINT / SIGTERM stops the launch (D-REL-1)
-    # D-REPRO-1: before anything here loads torch; pool and submitit workers inherit it.
-    numerics.set_env(to_run[0][0].agent)
     start = time.time()
     if len(to_run) == 1 and FLAGS.launcher == "local" and FLAGS.seeds is None:
         results = {0: _run_inline(*to_run[0], FLAGS.progress)}

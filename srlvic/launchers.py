@@ -192,15 +192,12 @@ def _submitit_task(config_data: dict[str, Any], path: str,
     job stops once that process is gone (submitit-local jobs, D-REL-2)."""
     import signal
 
-    import torch
-
     from srlvic.records import DiskFull
 
     interrupt.install((signal.SIGTERM,))  # SIGINT: left as inherited (ignored when local)
     if watch is not None:
         interrupt.watch_parent(*watch)
-    torch.set_num_threads(int(config_data["agent"]["torch_threads"]))
-    quiet_library_logs()
+    quiet_library_logs()  # run_one sets the numerics before torch loads, the trainer the threads
     try:
         return run_one(config_data, path)
     except interrupt.Interrupted as e:

@@ -47,12 +47,11 @@ def _worker(q, threads: int, config_data: dict[str, Any], path: str, key: int) -
     interrupt.install((signal.SIGTERM,))
     interrupt.watch_parent()
     try:
-        import torch
-
+        # No torch here: run_one sets agent.reproducible's environment before torch loads, and
+        # the trainer sets the thread count (D-REPRO-1).
         from srlvic.cli import quiet_library_logs
         from srlvic.launchers import run_one
 
-        torch.set_num_threads(threads)
         quiet_library_logs()
         result = run_one(
             config_data, path,
