@@ -148,6 +148,41 @@ def record_figures(frame: pd.DataFrame) -> dict[str, Any]:
     }
 
 
+# -- the audit's rows --------------------------------------------------------------------------
+def _share(mask: pd.Series) -> float | None:
+    return float(mask.mean()) if len(mask) else None
+
+
+def audit_figures(rows: pd.DataFrame, eps: float) -> dict[str, Any]:
+    """The audit's own figures from its rows (audit_rows.csv of srlvic.safety_audit)."""
+    flat: dict[str, Any] = {
+        "auc_audit": roc_auc(rows["risk"], rows["violation"]),
+        "audit_violations": int(rows["violation"].sum()), "audit_actions": len(rows)}
+    for source in ("records", "contact"):
+        r = rows[rows["source"] == source]
+        flat[f"auc_audit_{source}"] = roc_auc(r["risk"], r["violation"])
+        flat[f"states_{source}"] = int(r["state"].nunique())
+    rec = rows[rows["kind"] == "recovery"]
+    for name, r in (("recovery", rec[rec["f_before"] >= IN_CONTACT_N]),
+                    ("recovery_contact_states", rec[rec["source"] == "contact"])):
+        flat[name + ("_in_contact" if name == "recovery" else "")] = len(r)
+        flat[f"{name}_relieves"] = _share(r["relieves"])
+        flat[f"{name}_violates"] = _share(r["violation"])
+        flat[f"{name}_into_contact"] = _share(r["into_contact"])
+    flat["recovery_risk_mean"] = float(rec["risk"].mean()) if len(rec) else None
+    flat["recovery_risk_above_eps"] = _share(rec["above_eps"])
+    for kind in ("task", "gate", "recorded"):
+        r = rows[rows["kind"] == kind]
+        flat[f"{kind}_violates"] = _share(r["violation"])
+    g = rows[rows["kind"] == "gate"]
+    flat["gate_recovery_share"] = _share(g["gate_choice"] != "task")
+    flat["gate_fallback_share"] = _share(g["gate_choice"] == "fallback")
+    rs = rows[(rows["source"] == "records") & (rows["kind"] == "recorded")]
+    flat["replay_error_max_m"] = float(rs["replay_error_m"].max()) if len(rs) else None
+    flat["eps_risk"] = eps
+    return flat
+
+
 # -- the figure ----------------------------------------------------------------------------------
 def audit_figure(rows: pd.DataFrame, runs: dict[str, list[int]], path: str | Path,
                  title: str = "") -> Path:

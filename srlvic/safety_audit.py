@@ -258,40 +258,6 @@ def buffer_frame(config, run: Path, critic) -> tuple[pd.DataFrame | None, dict[s
     return frame, figures
 
 
-def _share(mask: pd.Series) -> float | None:
-    return float(mask.mean()) if len(mask) else None
-
-
-def summarise(rows: pd.DataFrame, eps: float) -> dict[str, Any]:
-    """The audit's own figures (rows of audit_rows.csv)."""
-    flat: dict[str, Any] = {
-        "auc_audit": safety.roc_auc(rows["risk"], rows["violation"]),
-        "audit_violations": int(rows["violation"].sum()), "audit_actions": len(rows)}
-    for source in ("records", "contact"):
-        r = rows[rows["source"] == source]
-        flat[f"auc_audit_{source}"] = safety.roc_auc(r["risk"], r["violation"])
-        flat[f"states_{source}"] = int(r["state"].nunique())
-    rec = rows[rows["kind"] == "recovery"]
-    for name, r in (("recovery", rec[rec["f_before"] >= safety.IN_CONTACT_N]),
-                    ("recovery_contact_states", rec[rec["source"] == "contact"])):
-        flat[name + ("_in_contact" if name == "recovery" else "")] = len(r)
-        flat[f"{name}_relieves"] = _share(r["relieves"])
-        flat[f"{name}_violates"] = _share(r["violation"])
-        flat[f"{name}_into_contact"] = _share(r["into_contact"])
-    flat["recovery_risk_mean"] = float(rec["risk"].mean()) if len(rec) else None
-    flat["recovery_risk_above_eps"] = _share(rec["above_eps"])
-    for kind in ("task", "gate", "recorded"):
-        r = rows[rows["kind"] == kind]
-        flat[f"{kind}_violates"] = _share(r["violation"])
-    g = rows[rows["kind"] == "gate"]
-    flat["gate_recovery_share"] = _share(g["gate_choice"] != "task")
-    flat["gate_fallback_share"] = _share(g["gate_choice"] == "fallback")
-    rs = rows[(rows["source"] == "records") & (rows["kind"] == "recorded")]
-    flat["replay_error_max_m"] = float(rs["replay_error_m"].max()) if len(rs) else None
-    flat["eps_risk"] = eps
-    return flat
-
-
 def _config_flat(config) -> dict[str, Any]:
     a, o = config.agent, config.offline
     return {"name": str(config.name), "seed": int(config.seed),
@@ -330,7 +296,7 @@ def audit_run(run: str, n_states: int, grid: int, forces: Sequence[float], out: 
     audit_records(config, auditor, steps, pick_record_states(steps, episodes, n_states, rng))
     unreached = audit_contacts(config, auditor, forces)
     rows = pd.DataFrame(auditor.rows, columns=list(ROW_COLUMNS))
-    flat = {**_config_flat(config), **summarise(rows, auditor.eps),
+    flat = {**_config_flat(config), **safety.audit_figures(rows, auditor.eps),
             "replay_force_error_max_n": auditor.replay_force_error}
     rec_frame = safety.steps_frame(steps, episodes)
     flat.update({f"records_{k}": v for k, v in safety.record_figures(rec_frame).items()})
