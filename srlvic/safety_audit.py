@@ -296,7 +296,7 @@ def audit_run(run: str, n_states: int, grid: int, forces: Sequence[float], out: 
     audit_records(config, auditor, steps, pick_record_states(steps, episodes, n_states, rng))
     unreached = audit_contacts(config, auditor, forces)
     rows = pd.DataFrame(auditor.rows, columns=list(ROW_COLUMNS))
-    flat = {**_config_flat(config), **safety.summarise_audit(rows, auditor.eps),
+    flat = {**_config_flat(config), **safety.audit_figures(rows, auditor.eps),
             "replay_force_error_max_n": auditor.replay_force_error}
     rec_frame = safety.steps_frame(steps, episodes)
     flat.update({f"records_{k}": v for k, v in safety.record_figures(rec_frame).items()})
