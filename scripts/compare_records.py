@@ -1,11 +1,15 @@
-"""Are two run directories' records the same, wall time aside? For refactors that must not change
-behaviour: run the same smoke trials from the old and the new code into BEFORE and AFTER, then
+"""Are two run directories' records the same, wall time aside, and if not, where do they split?
+For refactors that must not change behaviour, and for reruns of a committed trial on another
+machine (D-REPRO-5): run the same trials into BEFORE and AFTER (or point at two trial
+directories), then
 
     python scripts/compare_records.py BEFORE AFTER
 
 Every CSV and JSON record (and DONE) is compared after dropping the wall-time columns and keys, the
 run record's creation time and its git commit; log.txt after dropping timestamps, the workdir and
-wall times. One line per file, the differing log lines, then a count; exit status 1 if any differ.
+wall times. One line per file; for a CSV that differs, its first differing row and column with
+both values and the count of differing rows; for other files the differing lines. Then a count;
+exit status 1 if any differ. A warning line names the packages whose recorded versions differ.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ import re
 import sys
 from pathlib import Path
 
-IGNORED = {"wall_time_s", "train_wall_time_s", "run_wall_s", "created_unix", "git"}
+IGNORED = {"wall_time_s", "train_wall_time_s", "run_wall_s", "created_unix", "git", "time_s"}
 
 
 def _json(path: Path, root: Path) -> str:
@@ -58,10 +62,46 @@ def _records(root: Path) -> set[Path]:
         p.suffix in (".csv", ".json") or p.name in ("DONE", "log.txt"))}
 
 
+def first_difference(old: str, new: str) -> str:
+    """Where two CSV texts (as `_csv` gives them) split: 'row 3 (episode=2), column
+    recovery_steps: 3 vs 4; 114 of 114 rows differ' (rows counted after the header, from 1)."""
+    a, b = (list(csv.reader(io.StringIO(t))) for t in (old, new))
+    if not a or not b or a[0] != b[0]:
+        return f"the columns differ: {a[0] if a else []} vs {b[0] if b else []}"
+    head, rows_a, rows_b = a[0], a[1:], b[1:]
+    pairs = list(zip(rows_a, rows_b, strict=False))
+    split = [i for i, (x, y) in enumerate(pairs) if x != y]
+    counts = (f"{len(split)} of {min(len(rows_a), len(rows_b))} rows differ"
+              + (f", {len(rows_a)} rows vs {len(rows_b)}" if len(rows_a) != len(rows_b) else ""))
+    if not split:
+        return f"the first {len(pairs)} rows agree; {counts}"
+    i = split[0]
+    x, y = pairs[i]
+    col = next(j for j in range(max(len(x), len(y)))
+               if (x[j] if j < len(x) else None) != (y[j] if j < len(y) else None))
+    key = f" ({head[0]}={x[0]})" if head and x else ""
+    name = head[col] if col < len(head) else f"#{col}"
+    va, vb = (r[col] if col < len(r) else "-" for r in (x, y))
+    return f"row {i + 1}{key}, column {name}: {va} vs {vb}; {counts}"
+
+
+def _versions(root: Path) -> dict:
+    for path in sorted(root.rglob("config.json")):
+        try:
+            return json.loads(path.read_text()).get("versions") or {}
+        except ValueError:
+            continue
+    return {}
+
+
 def compare(before: Path, after: Path) -> int:
     """Prints the comparison; returns the number of files that differ or exist on one side only."""
     differ = 0
     files = sorted(_records(before) | _records(after))
+    va, vb = _versions(before), _versions(after)
+    changed = [f"{k} {va[k]} -> {vb.get(k)}" for k in sorted(va) if k in vb and va[k] != vb[k]]
+    if changed:
+        print(f"warning: the two were recorded with other package versions: {', '.join(changed)}")
     for rel in files:
         a, b = before / rel, after / rel
         if not (a.exists() and b.exists()):
@@ -70,11 +110,17 @@ def compare(before: Path, after: Path) -> int:
             continue
         read = _reader(rel)
         old, new = read(a, before), read(b, after)
-        print(f"{'same' if old == new else 'DIFF'} {rel}")
-        if old != new:
-            differ += 1
-            for line in difflib.unified_diff(old.splitlines(), new.splitlines(), lineterm="", n=0):
-                print(f"    {line[:200]}")
+        if old == new:
+            print(f"same {rel}")
+            continue
+        differ += 1
+        if rel.suffix == ".csv":
+            print(f"DIFF {rel}: first difference at {first_difference(old, new)}")
+            continue
+        print(f"DIFF {rel}")
+        for line in list(difflib.unified_diff(old.splitlines(), new.splitlines(), lineterm="",
+                                              n=0))[:40]:
+            print(f"    {line[:200]}")
     print(f"{len(files)} record files compared, {differ} differ")
     return differ
 

@@ -8,7 +8,11 @@ missing=()
 for pkg in libegl1 libosmesa6 g++; do
   dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "ok installed" || missing+=("$pkg")
 done
-[ "${#missing[@]}" -eq 0 ] && exit 0
+if [ "${#missing[@]}" -eq 0 ]; then
+  echo "system packages: libegl1, libosmesa6 and g++ are installed" >&2
+  exit 0
+fi
+echo "system packages: installing ${missing[*]} (apt-get, about a minute)" >&2
 if ! command -v apt-get >/dev/null; then
   echo "warning: install ${missing[*]} (or their equivalents) with your package manager" >&2
   exit 0
