@@ -154,6 +154,7 @@ def _submitit_task(config_data: dict[str, Any], path: str) -> dict[str, Any]:
 
 def run_inline(config: ml_collections.ConfigDict, path: str, show_progress: bool) -> dict[str, Any]:
     view = TrialView(config, 0, show_progress)
+    view.line(f"starting in {path} (loading torch and the simulator, building the task)")
     try:
         return run_one(config_dict(config), path, progress=view.episode, on_stage=view.stage)
     finally:

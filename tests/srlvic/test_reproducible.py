@@ -113,23 +113,30 @@ def test_pretraining_differs_across_kernel_levels_without_the_setting(pretrained
 
 @needs_avx2
 @pytest.mark.slow
-def test_smoke_trial_is_identical_across_kernel_levels_with_the_setting(tmp_path):
+def test_smoke_trial_across_kernel_levels_same_with_the_setting_split_without(tmp_path):
     runs = {}
-    for cap in CAPABILITIES:
-        run = subprocess.run(
-            [sys.executable, "-m", "srlvic.launch", f"--config={SMOKE}",
-             f"--workdir={tmp_path / cap}", f"--config.offline.dataset_dir={tmp_path / 'data'}",
-             "--config.agent.reproducible=True", "--noprogress"],
-            capture_output=True, text=True, timeout=900, cwd=ROOT, env=_env(cap))
-        assert run.returncode == 0, run.stderr[-3000:]
-        runs[cap] = tmp_path / cap / "srl_vic-smoke" / "seed_0"
-    a, b = runs["avx2"], runs["default"]
+    for repro in (True, False):
+        for cap in CAPABILITIES:
+            work = tmp_path / f"{repro}_{cap}"
+            run = subprocess.run(
+                [sys.executable, "-m", "srlvic.launch", f"--config={SMOKE}", f"--workdir={work}",
+                 f"--config.offline.dataset_dir={tmp_path / 'data'}",
+                 f"--config.agent.reproducible={repro}", "--noprogress"],
+                capture_output=True, text=True, timeout=900, cwd=ROOT, env=_env(cap))
+            assert run.returncode == 0, run.stderr[-3000:]
+            runs[repro, cap] = work / "srl_vic-smoke" / "seed_0"
+    a, b = runs[True, "avx2"], runs[True, "default"]
     assert (a / "pretrain.csv").read_bytes() == (b / "pretrain.csv").read_bytes()
     assert _without_wall_time(a / "episodes.csv") == _without_wall_time(b / "episodes.csv")
     assert (a / "steps.csv").read_bytes() == (b / "steps.csv").read_bytes()
     record = json.loads((a / "config.json").read_text())
     assert record["numerics"]["ATEN_CPU_CAPABILITY"] == "default"
     assert record["numerics"]["torch_cpu_capability"] == "DEFAULT"
+    # Without it (the default) the two split (measured: pre-training from its first logged row,
+    # the episodes' returns in the last digits).
+    a, b = runs[False, "avx2"], runs[False, "default"]
+    assert (a / "pretrain.csv").read_bytes() != (b / "pretrain.csv").read_bytes()
+    assert _without_wall_time(a / "episodes.csv") != _without_wall_time(b / "episodes.csv")
 
 
 def test_first_difference_names_row_and_column():
