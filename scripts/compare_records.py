@@ -47,6 +47,7 @@ def _log(path: Path, root: Path) -> str:
     for line in path.read_text().splitlines():
         line = re.sub(r"^\S+ \S+ ", "", line)  # the timestamp
         line = line.replace(str(root), "DIR")
+        line = re.sub(r"'time_s': \{[^}]*\}", "'time_s': T", line)
         lines.append(re.sub(r"'(train_)?wall_time_s': [0-9.e+-]+", "'wall_time_s': T", line))
     return "\n".join(lines)
 
