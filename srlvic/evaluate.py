@@ -55,11 +55,17 @@ def evaluate_run(
     apply_layout(config, layout)
     path = os.path.join(run, output_name(config.task.layout, episodes))
     refuse_existing(path, overwrite)
+    from tqdm import tqdm
+
     _, agents = load_trial(run)
     env = rollout.make_env(config, rollout.eval_env_seed(int(config.seed)))
-    # The same episode seeds as the trainer's own final test.
-    rows = rollout.evaluate_policy(config, agents, env, episodes,
-                                   seed_base=rollout.FINAL_TEST_SEED_BASE)
+    bar = tqdm(total=episodes, desc="test episodes", unit="ep", leave=False, mininterval=1.0)
+    try:  # the same episode seeds as the trainer's own final test
+        rows = rollout.evaluate_policy(config, agents, env, episodes,
+                                       seed_base=rollout.FINAL_TEST_SEED_BASE,
+                                       on_episode=lambda row: bar.update(1))
+    finally:
+        bar.close()
     records.write_csv_atomic(path, rows, records.EVALUATION_COLUMNS)
     return path, rows
 

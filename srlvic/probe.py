@@ -136,7 +136,22 @@ def main(argv: Sequence[str]) -> None:
                 rows = list(csv.DictReader(f))
             return (probe_summary(path, rows) + " (the trial's own probe; --out=FILE writes "
                     "a new one, --overwrite replaces it)")
-        path, rows = probe_run(FLAGS.run, FLAGS.actions, FLAGS.overwrite, FLAGS.out)
+        from tqdm import tqdm
+
+        bars = []  # made at the first action: an error before it stays one line
+
+        def advance(done: int) -> None:
+            if not bars:
+                bars.append(tqdm(total=FLAGS.actions, desc="probe actions", unit="act",
+                                 leave=False, mininterval=1.0))
+            bars[0].update(1)
+
+        try:
+            path, rows = probe_run(FLAGS.run, FLAGS.actions, FLAGS.overwrite, FLAGS.out,
+                                   on_progress=advance)
+        finally:
+            for bar in bars:
+                bar.close()
         return probe_summary(path, rows)
 
     run_tool(argv, work, {"run": "a trial directory"}, counts=("actions",))
