@@ -253,6 +253,11 @@ def _video_section(runs: Runs, out: Path, labels: list[str]) -> list[str]:
     return ["## Videos (python -m srlvic.video)\n\n", *md] if md else []
 
 
+def _say(text: str) -> None:
+    """A progress line on stderr (the command prints the report's path last)."""
+    print(f"report: {text}", file=sys.stderr, flush=True)
+
+
 def build_report(runs_dir: str | Path, out_dir: str | Path, reward_quirk: bool = False,
                  reward_window: int = 1, episodes_for_traj: str = "first,middle,last",
                  traj_every: int = 5) -> Path:
@@ -288,12 +293,16 @@ def build_report(runs_dir: str | Path, out_dir: str | Path, reward_quirk: bool =
         "\nCurves: per seed, then mean ± standard error (population std / sqrt(n)) over seeds, "
         "only over the episodes every seed of the experiment has. Ratio = (S + 1) / (V + 1) of "
         f"cumulative successes S and violations V. Reward curve: {reward_desc}.\n")
+    _say(f"{len(runs.trials)} trials under {runs_dir}; learning curves")
     md += _curves_section(runs, out, figures.styles(labels), reward_desc, reward_quirk,
                           reward_window)
+    _say("tables and findings")
     md += _tables_section(runs)
     md.extend(generalisation.report_section(runs_dir, out))  # when the runs hold such records
     md += _findings_section(runs)
+    _say("probe figures")
     md += _probe_section(runs, out)
+    _say("trajectories and profiles")
     md += _trajectory_section(runs, out, labels, episodes_for_traj, traj_every)
     md += _video_section(runs, out, labels)
     path = out / "report.md"

@@ -243,12 +243,15 @@ def make_video(run: str, episode: str | int, out: str | None = None, gif: str | 
     except render.GLError as e:
         raise LaunchError(str(e)) from None
     t0 = time.perf_counter()
+    print(f"video: {'running the episode' if episode == 'final' else 'reading the episode'}, "
+          f"then rendering its frames ({backend})", file=sys.stderr, flush=True)
     env = trainer.make_env(config, trainer.eval_env_seed(int(config.seed)))
     frames, source = (policy_frames(config, agents, env) if episode == "final"
                       else replay_frames(run, config, episode))
     if max_steps > 0:
         frames = [f for f in frames if f.step <= max_steps]
     t1 = time.perf_counter()
+    print(f"video: rendering {len(frames)} frames", file=sys.stderr, flush=True)
     images = render.render_frames(env, config, frames, width, height, camera)
     t2 = time.perf_counter()
     write_mp4(out, images, fps)
