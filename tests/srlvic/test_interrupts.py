@@ -225,7 +225,7 @@ def test_done_is_written_after_the_probe_and_a_trial_without_probe_resumes(tmp_p
                             cwd=ROOT)
     try:
         for line in proc.stderr:
-            if "safety-critic probe: 300 actions" in line:
+            if "safety-critic probe: 300 " in line:  # the stage line, whatever its tail
                 os.kill(proc.pid, signal.SIGSTOP)
                 break
         else:
