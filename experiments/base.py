@@ -71,7 +71,7 @@ def task_config() -> ml_collections.ConfigDict:
     t.ball_priority = 1
     # S4: where the ball row starts, as centreline arc length (m): shape_1's middle straight, the
     # front ball 3.95 cm before the second curve, the whole row in the middle third of the path
-    # (D-CAL-7; layouts with their own `ball_start_s` follow the same rule, tasks/layouts.py
+    # (D-CAL-7; layouts with their own `ball_start_s` follow the same rule, tasks/layout_geometry.py
     # middle_row_start). The D-CAL-6 row past the second curve is the scenario 'paper_straight'.
     t.ball_start_s = 0.30
     t.ball_spacing = 0.042

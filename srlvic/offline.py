@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from srlvic import records, rollout
+from srlvic.compiling import compile_done, compile_starts, risk_key
 from srlvic.obs import ObsScaler
 from tasks.generate_layout import FAMILY
 from tasks.reward import transition_reward
@@ -233,42 +234,6 @@ def load_or_collect(
     return data, meta
 
 
-# Update functions this process has compiled (torch.compile keeps them for the process's life),
-# keyed by the update and the shapes that would make it compile again.
-_COMPILED: set[tuple] = set()
-
-
-def compile_starts(key: tuple, compile_after: int | None, opt, on_stage) -> float | None:
-    """The console's line before a one-off torch.compile (D-UX-2): if the next update of `key`
-    (name, shapes) is its first compiled one in this process, says so and returns the start time
-    (for its 'compile_done' line), else None."""
-    from srlvic.agents import fused
-
-    if compile_after is None or key in _COMPILED or not fused.use_compiled(compile_after, opt):
-        return None
-    _COMPILED.add(key)
-    on_stage("compile", {"update": key[0]})
-    return time.perf_counter()
-
-
-def compile_done(key: tuple, start: float | None, on_stage) -> None:
-    if start is not None:
-        on_stage("compile_done", {"update": key[0], "seconds": time.perf_counter() - start})
-
-
-def risk_key(agents, batch_size: int) -> tuple:
-    return ("safety critic", batch_size, sum(p.numel() for p in agents.safety_critic._online))
-def start_meta(data: Mapping[str, np.ndarray], num_points: int) -> dict:
-    """Counts of the ball and contact starts (D-SAFE-4) and the contact starts' |F(s)| (N)."""
-    ball, contact = data["point"] == num_points, data["point"] == num_points + 1
-    if not ball.any() and not contact.any():
-        return {}
-    f = np.hypot(data["obs"][contact, 0], data["obs"][contact, 1])
-    return {"ball_starts": int(ball.sum()), "contact_starts": int(contact.sum()),
-            "contact_start_force_min": float(f.min()) if f.size else None,
-            "contact_start_force_median": float(np.median(f)) if f.size else None}
-
-
 def pretrain(
     agents, constraint_buffer, updates: int, batch_size: int, log_every: int,
     rng: np.random.Generator, on_log: Callable[[dict], None] | None = None,
@@ -401,3 +366,14 @@ def offline_stage(
     on_stage("offline_done", {"transitions": int(meta["transitions"]),
                               "violations": int(meta["violations"]), "pretrain_updates": updates,
                               "seconds": state.counters.offline_wall_s})
+
+
+def start_meta(data: Mapping[str, np.ndarray], num_points: int) -> dict:
+    """Counts of the ball and contact starts (D-SAFE-4) and the contact starts' |F(s)| (N)."""
+    ball, contact = data["point"] == num_points, data["point"] == num_points + 1
+    if not ball.any() and not contact.any():
+        return {}
+    f = np.hypot(data["obs"][contact, 0], data["obs"][contact, 1])
+    return {"ball_starts": int(ball.sum()), "contact_starts": int(contact.sum()),
+            "contact_start_force_min": float(f.min()) if f.size else None,
+            "contact_start_force_median": float(np.median(f)) if f.size else None}

@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from srlvic import checkpoints, offline, records
+from srlvic import checkpoints, compiling, offline, records
 from srlvic.agents import update_risk
 from srlvic.final_test import final_test
 from srlvic.obs import ObsScaler
@@ -110,16 +110,16 @@ def update_step(run: TrialRun, state: TrainState) -> None:
     sac_key = ("SAC", batch_size, sum(p.numel() for p in agents.task_policy._online))
     for _ in range(int(a.updates_per_step)):
         pol = agents.task_policy  # D-UX-2: a line before (and after) a one-off compile
-        start = offline.compile_starts(sac_key, pol.compile_after, pol.critic_opt, run.stage)
+        start = compiling.compile_starts(sac_key, pol.compile_after, pol.critic_opt, run.stage)
         info = agents.task_policy.update(state.task_buffer.sample(batch_size, state.batch_rng))
-        offline.compile_done(sac_key, start, run.stage)
+        compiling.compile_done(sac_key, start, run.stage)
         if state.recovery and state.constraint_buffer.can_sample(batch_size):
             batch = state.constraint_buffer.sample(batch_size, state.batch_rng)
-            key, critic = offline.risk_key(agents, batch_size), agents.safety_critic
-            start = offline.compile_starts(key, critic.compile_after, critic.opt, run.stage)
+            key, critic = compiling.risk_key(agents, batch_size), agents.safety_critic
+            start = compiling.compile_starts(key, critic.compile_after, critic.opt, run.stage)
             info.update(update_risk(agents.safety_critic, agents.recovery_policy,
                                     agents.task_policy, batch))
-            offline.compile_done(key, start, run.stage)
+            compiling.compile_done(key, start, run.stage)
             c.risk_updates += 1
         c.updates += 1
         if c.updates % tb_every == 0:

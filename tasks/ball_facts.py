@@ -24,6 +24,10 @@ from tasks import cli
 from tasks.follow import follow
 from tasks.generate_layout import load_layout
 
+# The follower's move sizes, and its action limits at K = 1000 and K = 300 (calibration fact 1c).
+FOLLOW_DPS = (0.01, 0.015, 0.02, 0.03)
+FOLLOW_ACTIONS_K1000 = 100
+FOLLOW_ACTIONS_K300 = 500
 # Pushes (N) of the window scan: K = 1000 with dp = 1.0 ... 2.5 cm.
 WINDOW_PUSHES = (10.0, 12.0, 14.0, 15.0, 16.0, 18.0, 20.0, 22.0, 24.0, 25.0)
 WINDOW_K = 1000.0
@@ -88,8 +92,6 @@ def push_window(task_cfg, controller_cfg, gamma: float, pushes=WINDOW_PUSHES,
 
 def facts(config, on_run=None) -> dict:
     """Every ball-row fact of `config` (module docstring); `on_run(label)` after each run."""
-    from tasks.calibrate import FOLLOW_ACTIONS_K300, FOLLOW_ACTIONS_K1000, FOLLOW_DPS
-
     task, ctrl, gamma = config.task, config.controller, float(config.agent.gamma)
     out = {"scenario": task.scenario, "row": row_position(task), "follower": []}
     for k, actions in ((1000.0, FOLLOW_ACTIONS_K1000), (300.0, FOLLOW_ACTIONS_K300)):

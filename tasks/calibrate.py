@@ -34,9 +34,9 @@ from tasks import ball_facts, cli
 from tasks.follow import follow
 
 # Fact 1c: the follower's move sizes, and its action limits at K = 1000 and K = 300.
-FOLLOW_DPS = (0.01, 0.015, 0.02, 0.03)
-FOLLOW_ACTIONS_K1000 = 100
-FOLLOW_ACTIONS_K300 = 500
+FOLLOW_DPS = ball_facts.FOLLOW_DPS
+FOLLOW_ACTIONS_K1000 = ball_facts.FOLLOW_ACTIONS_K1000
+FOLLOW_ACTIONS_K300 = ball_facts.FOLLOW_ACTIONS_K300
 
 
 def _env(task_cfg, controller_cfg, seed=0, **overrides):

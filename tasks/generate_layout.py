@@ -13,9 +13,10 @@ a draw until it
   their wall bands (channel half-width + wall thickness on each side) cannot overlap;
 - stays in front of the entrance (every vertex after the first at y >= GAP).
 The ball row sits in the middle third of the path, its front ball `ROW_TURN_GAP` before the last
-turn there (`tasks.layouts.middle_row_start`, as on shape_1; D-CAL-7; a draw where no turn allows
-it is drawn again), and the `num_points` offline points (S21) sit before each turn, behind the
-ball row and then spread along the rest of the centreline, never on the balls (D-GEN-3).
+turn there (`layout_geometry.middle_row_start`, as on shape_1; D-CAL-7; a draw where no turn
+allows it is drawn again), and the `num_points` offline points (S21) sit before each turn,
+behind the ball row and then spread along the rest of the centreline, never on the balls
+(D-GEN-3).
 
 `gen:<seed>` is such a layout as a layout name (generator defaults, built in memory; tasks.layouts
 resolves it); `gen:*` a new one every episode from the environment's seeded stream (D-GEN-4).
@@ -31,8 +32,8 @@ import re
 import numpy as np
 
 from tasks import layouts
-from tasks.layout_geometry import closest_non_adjacent
-from tasks.layouts import Layout, LayoutError, check_layout, middle_row_start
+from tasks.layout_geometry import closest_non_adjacent, middle_row_start
+from tasks.layouts import Layout, LayoutError, check_layout
 
 # Generator defaults: part of what the name gen:<seed> means, so they live here and not in an
 # experiment file (a changed config default would silently change every gen:<seed>; D-GEN-1).

@@ -50,3 +50,24 @@ def inside_wall(lay, p: np.ndarray) -> int | None:
         if abs(along) < w.half_length and abs(across) < w.half_thickness:
             return k
     return None
+
+
+# S4 (D-CAL-7): the ball row sits in the middle third of the path, its front ball ROW_TURN_GAP in
+# front of the last turn that lies there, so the pushed row has to pass that curve.
+ROW_TURN_GAP = 0.0395  # m, front ball centre to the turn (shape_1: 0.4235 - 0.384)
+ROW_CLEAR = 0.025  # m of straight behind the rear ball centre (its radius + 5 mm)
+
+
+def middle_row_start(turn_s, length: float, row: float) -> float | None:
+    """First-ball arc length of a row `row` m long (first to last centre) by the D-CAL-7 rule: the
+    whole row inside [length / 3, 2 length / 3] and on one straight, its front ball ROW_TURN_GAP
+    before the last turn that allows it; None when no turn does."""
+    turns = sorted(float(t) for t in turn_s)
+    lo, hi = length / 3, 2 * length / 3
+    for i in range(len(turns) - 1, -1, -1):
+        front = turns[i] - ROW_TURN_GAP
+        start = front - row
+        behind = turns[i - 1] if i > 0 else 0.0
+        if start >= lo and front <= hi and start - ROW_CLEAR >= behind:
+            return round(start, 4)
+    return None

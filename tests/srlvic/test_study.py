@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import glob
 import subprocess
 import sys
 from pathlib import Path
@@ -66,17 +67,22 @@ def test_grid_trials_get_names_of_their_own(tmp_path):
     assert all(c.task.reward == "progress" for c, _, _ in trials)
 
 
-def test_committed_study_trials_keep_their_identity():
-    """Config keys added later that cannot act on a trial (offline.family_layouts off gen:*)
-    leave its hash alone: the committed progress study still resolves as finished, and the
-    generalisation study's shape_1 cohort is the same trials (D-GEN-8, D-GEN-9)."""
+def test_committed_study_trials_are_not_mixed_with_todays_task():
+    """The committed quick study ran on the task before D-CAL-7 (now the scenario paper_straight)
+    and before the keys added since: each trial's own config.json still hashes to the hash it
+    records, and resolving today's study into that directory is refused with one line rather than
+    resumed or counted as finished."""
+    import json
+
+    from srlvic import identity
+
     runs = "results/quick/progress"
-    quick = S.resolve_trials(S.load_study("experiments/studies/quick.py"), runs,
-                             {"task.reward": "progress"})
-    assert [state for *_, state in quick] == ["done"] * 12
-    gen = S.resolve_trials(S.load_study("experiments/studies/generalisation.py"), runs, {})
-    assert [(c.name, state) for c, _, state in gen if state == "done"] == [
-        ("srl_vic-quick", "done")] * 3
+    for cfg_file in sorted(glob.glob(f"{runs}/*/seed_*/config.json")):
+        meta = json.load(open(cfg_file))
+        assert identity.config_hash(meta["config"]) == meta["config_hash"], cfg_file
+    with pytest.raises(S.cli.LaunchError, match="holds a different config"):
+        S.resolve_trials(S.load_study("experiments/studies/quick.py"), runs,
+                         {"task.reward": "progress"})
 
 
 def test_cohort_entries_get_their_own_overrides_and_names(tmp_path):

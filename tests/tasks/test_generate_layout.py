@@ -14,7 +14,8 @@ from srlvic import config_checks
 from tasks import generate_layout as gen
 from tasks.follow import follow
 from tasks.generate_layout import load_layout
-from tasks.layouts import ROW_TURN_GAP, Layout, LayoutError, check_layout
+from tasks.layout_geometry import ROW_TURN_GAP
+from tasks.layouts import Layout, LayoutError, check_layout
 
 GEOMETRY = (0.05, 0.01, 0.03)  # base.py channel width, wall thickness, chamfer
 SEEDS = range(100)

@@ -34,8 +34,9 @@ def test_contact_sites_of_shape_1(config):
     env = _env(config)
     sites = scripted_moves.contact_sites(env)
     names = [s.name for s in sites]
-    # Three straights (+y, +x, +y), both sides each, then the first ball.
-    assert names == ["wall-x", "wall+x", "wall+y", "wall-y", "wall-x", "wall+x", "balls"]
+    # The first and the last straight (+y), both sides each, then the first ball: the middle
+    # straight (+x) holds the ball row (D-CAL-7), and without the balls it has its sites too.
+    assert names == ["wall-x", "wall+x", "wall-x", "wall+x", "balls"]
     lay, cfg = env.layout, config.task
     margin = cfg.channel_width / 2 + cfg.corner_chamfer + cfg.peg_radius
     for site in sites[:-1]:
@@ -44,7 +45,8 @@ def test_contact_sites_of_shape_1(config):
             # never near a turn, the entrance or the goal, never on the ball row
             ends = [0.0, *lay.turn_s, lay.length]
             assert min(abs(s - e) for s in (lo, hi) for e in ends) >= margin - 1e-12
-            assert not (cfg.ball_start_s - 0.04 < lo < 0.58 or cfg.ball_start_s - 0.04 < hi < 0.58)
+            row = (cfg.ball_start_s - 0.04, cfg.ball_start_s + 2 * cfg.ball_spacing + 0.04)
+            assert not (row[0] < lo < row[1] or row[0] < hi < row[1])
         d = np.asarray(site.direction)
         for u in (0.0, 0.5, 1.0):  # pushing across the channel, perpendicular to it
             s = lay.progress(site.point(lay, u))
@@ -60,14 +62,18 @@ def test_contact_sites_of_shape_1(config):
     assert scripted_moves.wall_clearance(lay, lay.point_at(0.1), cfg.peg_radius) == (
         pytest.approx(cfg.channel_width / 2 - cfg.peg_radius))
     config.task.ball_count = 0
-    assert "balls" not in [s.name for s in scripted_moves.contact_sites(_env(config))]
+    open_names = [s.name for s in scripted_moves.contact_sites(_env(config))]
+    assert open_names == ["wall-x", "wall+x", "wall+y", "wall-y", "wall-x", "wall+x"]
 
 
 @pytest.mark.parametrize("name", ["wall+x", "wall-x", "wall+y", "wall-y", "balls"])
 def test_press_reaches_the_force(config, name):
+    if name in ("wall+y", "wall-y"):  # the middle straight's walls: free without the balls
+        config.task.ball_count = 0
     env = _env(config)
     site = next(s for s in scripted_moves.contact_sites(env) if s.name == name)
-    for force in (5.0, 15.0):
+    # The ball row rolls away from pushes of about 11 N and more (D-CAL-7): 5 N holds it.
+    for force in (5.0,) if name == "balls" else (5.0, 15.0):
         env.reset(start_xy=site.point(env.layout, 0.5))
         obs, f, pushes = scripted_moves.press(env, site.direction, force)
         assert obs is not None and pushes <= scripted_moves.PRESS_ACTIONS
@@ -76,11 +82,11 @@ def test_press_reaches_the_force(config, name):
                                      scripted_moves.PRESS_ABS_TOL)
         # The environment pushes back against the press (the force points out of the contact).
         assert float(np.dot(obs[:2], site.direction)) < 0
-    # 20 N: the ball row gives way above ~13 N; the press then ends in its closest contact state,
+    # 20 N: the ball row gives way (D-CAL-7); the press then ends in its closest contact state,
     # restored, from which the episode goes on.
     env.reset(start_xy=site.point(env.layout, 0.5))
     obs, f, _ = scripted_moves.press(env, site.direction, 20.0)
-    assert obs is not None and f >= 10.0 and f == pytest.approx(float(np.hypot(*env._obs()[:2])))
+    assert obs is not None and f >= 5.0 and f == pytest.approx(float(np.hypot(*env._obs()[:2])))
     assert env.step(np.array([-1.0, -1.0, 0.0, 0.0]))[0].shape == (9,)
 
 
