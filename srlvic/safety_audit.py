@@ -94,6 +94,7 @@ class Auditor:
         self.scaler = ObsScaler.from_agent(a)
         self.gate = make_gate(agents, self.eps, gate_options(a))
         self.rows: list[dict[str, Any]] = []
+        self.states = 0
         # |F| after a replayed recorded action against the record's (records states, N).
         self.replay_force_error = 0.0
 
@@ -123,7 +124,8 @@ class Auditor:
         risks = self.risks(wrench, actions)
         fx, fy = float(obs[0]), float(obs[1])
         f_before = float(np.hypot(fx, fy))
-        base = {"state": len({r["state"] for r in self.rows}), **state,
+        self.states += 1
+        base = {"state": self.states - 1, **state,
                 "px": float(obs[6]), "py": float(obs[7]), "f_before": f_before}
         for (kind, index, a), risk in zip(kinds, risks, strict=True):
             snapshot.restore(env, snap)
