@@ -88,3 +88,31 @@ def test_build_passes_the_options_and_old_configs_keep_recovery_rl():
     assert (rec.loss_action, rec.risk_reduce) == ("raw", "max")
     with pytest.raises(ValueError, match="loss_action"):
         RecoveryPolicy(W, ACT, 8, 1e-3, 0.1, 0, loss_action="clipped")
+
+
+@pytest.mark.slow
+def test_compiled_update_matches_eager_with_the_options():
+    """D-PERF-1 with the D-SAFE-1/2 options: the compiled Q_risk + recovery step computes the
+    eager one (float rounding aside)."""
+    from srlvic.agents import update_risk
+
+    def agents(compile):
+        cfg = agent_config()
+        cfg.hidden = cfg.risk_hidden = cfg.recovery_hidden = 16
+        cfg.recovery_init_std = 2.0  # samples leave the box, where the clamp matters
+        cfg.recovery_loss_action, cfg.recovery_risk_reduce = "executed", "mean"
+        cfg.compile, cfg.compile_after = compile, 1
+        return build(cfg, obs_dim=9, wrench_dim=6, act_dim=4, seed=0)
+
+    g = torch.Generator().manual_seed(7)
+    batches = [{"obs": torch.randn(32, 9, generator=g),
+                "act": torch.rand(32, 4, generator=g) * 2 - 1,
+                "cost": (torch.rand(32, generator=g) < 0.3).float(),
+                "next_obs": torch.randn(32, 9, generator=g),
+                "mask": (torch.rand(32, generator=g) > 0.2).float()} for _ in range(3)]
+    eager, comp = agents(False), agents(True)
+    for batch in batches:
+        e = update_risk(eager.safety_critic, eager.recovery_policy, eager.task_policy, batch)
+        c = update_risk(comp.safety_critic, comp.recovery_policy, comp.task_policy, batch)
+        for k in e:
+            torch.testing.assert_close(c[k], e[k], rtol=1e-5, atol=1e-6, msg=k)
