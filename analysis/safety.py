@@ -240,12 +240,22 @@ def run_lengths(frame: pd.DataFrame) -> list[int]:
 
 # -- the report ----------------------------------------------------------------------------------
 REPORT_FIGURES = (
-    ("auc_audit", "AUC (audit)"), ("auc_online", "AUC (online buffer)"),
+    ("auc_audit", "AUC (audit)"), ("auc_online", "AUC (online steps)"),
     ("recovery_in_contact", "rec. in contact"), ("recovery_relieves", "relieves"),
     ("recovery_violates", "violates"), ("recovery_risk_mean", "rec. risk"),
-    ("records_longest_run", "longest run"), ("records_traps", "traps >= 20"),
-    ("records_violations_by_recovery_share", "viol. by recovery"),
+    # the record figures of every online step (checkpoint buffers) where the audit has them,
+    # else of steps.csv
+    ("*in_contact_recovery_relieves", "training: relieves"),
+    ("*longest_recovery_run", "longest run"), ("*traps", "traps >= 20"),
+    ("*violations_by_recovery_share", "viol. by recovery"),
 )
+
+
+def _report_value(flat: dict[str, Any], key: str) -> Any:
+    if not key.startswith("*"):
+        return flat.get(key)
+    source = "buffer_" if flat.get("buffer_steps") is not None else "records_"
+    return flat.get(source + key[1:])
 
 
 def report_section(trials: list[tuple[str, int, Path]], out: Path,
@@ -263,14 +273,15 @@ def report_section(trials: list[tuple[str, int, Path]], out: Path,
         except (OSError, ValueError):
             continue
         rows.append({"experiment": label, "seed": seed,
-                     **{title: flat.get(key) for key, title in REPORT_FIGURES}})
+                     **{title: _report_value(flat, key) for key, title in REPORT_FIGURES}})
         fig = path / AUDIT_DIR / FIGURE
         if fig.is_file():
             figures.append((label, seed, Path(os.path.relpath(fig, out)).as_posix()))
     if not rows:
         return []
     md = ["## Safety audit (python -m srlvic.safety_audit, D-SAFE-5)\n",
-          "Recovery figures: the audit's recovery actions taken in contact (|F| >= 1 N); "
-          "records: steps.csv.\n\n", table(pd.DataFrame(rows))]
+          "Recovery figures: the audit's recovery actions taken in contact (|F| >= 1 N) with the "
+          "final model; training figures: every online step in the checkpoint's buffers (else "
+          "steps.csv).\n\n", table(pd.DataFrame(rows))]
     md += [f"\n![safety audit {label} seed {seed}]({rel})\n" for label, seed, rel in figures]
     return md

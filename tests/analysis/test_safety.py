@@ -76,12 +76,15 @@ def test_report_includes_a_trials_audit(tmp_path):
     write_trial(runs, "srl_vic-smoke", 1, episodes=episodes_frame([0, 1], [1, 0]))
     d = audited / safety.AUDIT_DIR
     d.mkdir()
-    flat = {"auc_audit": 0.91, "recovery_relieves": 0.95, "records_traps": 0}
+    flat = {"auc_audit": 0.91, "recovery_relieves": 0.95, "records_traps": 0,
+            "records_longest_recovery_run": 7, "buffer_steps": 90, "buffer_traps": 2,
+            "buffer_longest_recovery_run": 23}
     (d / safety.SUMMARY_JSON).write_text(json.dumps({"flat": flat}))
     (d / safety.FIGURE).write_bytes(b"png")  # linked, never read
     text = build_report(runs, out).read_text()
     section = text.split("## Safety audit")[1].split("\n## ")[0]
     assert "| srl_vic-smoke | 0 | 0.91 |" in section and "| srl_vic-smoke | 1 |" not in section
+    assert "| 23 | 2 |" in section  # every online step (the buffers) wins over steps.csv
     assert "(../runs/srl_vic-smoke/seed_0/safety_audit/audit.png)" in section
     (d / safety.SUMMARY_JSON).unlink()
     assert "## Safety audit" not in build_report(runs, out).read_text()
