@@ -201,9 +201,9 @@ def learning_curves_figure(curves: pd.DataFrame, looks: dict[str, Style],
         ax.set_xlabel("training episode")
         ax.set_ylabel(CURVE_YLABELS[metric])
         ax.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
-        if metric in COUNT_METRICS:
+        if metric in COUNT_METRICS:  # from 0, at least to 1: no fractional ticks when all 0
             ax.yaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
-            ax.set_ylim(bottom=0)
+            ax.set_ylim(0, max(ax.get_ylim()[1], 1.0))
         if metric == "ratio":
             ax.set_yscale("log")
     spare = axes.flat[len(panels)] if len(panels) < axes.size else None
