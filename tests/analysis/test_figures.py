@@ -83,3 +83,26 @@ def test_maze_box_covers_rotated_walls_entrance_and_goal():
     lo, hi = figures.maze_box(MAZE, margin=0.0)
     assert lo[0] <= -0.1 and hi[0] >= 0.1  # walls span x in [-0.1, 0.1], entrance at -0.1
     assert figures.maze_box({}) is None
+
+
+def test_curves_read_at_a_glance(tmp_path):
+    """D-FIG-5: every panel has a y label, counts have integer ticks from 0 (also when all are
+    0), and with n <= SMALL_N each seed gets its own thin line under the mean."""
+    runs = tmp_path / "runs"
+    for seed in (0, 1):
+        write_trial(runs, "srl_vic-quick", seed, episodes=episodes_frame(
+            [0, 0, 0, 0], [1, 0, seed, 1]), config={"task": {"reward": "paper"}})
+    data = load_runs(runs)
+    fig = figures.learning_curves_figure(
+        metrics.learning_curves(data.episodes), figures.styles(sorted(set(data.labels.values()))),
+        seeds=metrics.reward_per_episode(data.episodes))
+    axes = [ax for ax in fig.axes if ax.get_visible() and ax.get_title()]
+    assert len(axes) == 4 and all(ax.get_ylabel() for ax in axes)
+    for ax in axes:
+        if "cumulative" in ax.get_title():
+            ticks = [t for t in ax.get_yticks() if ax.get_ylim()[0] <= t <= ax.get_ylim()[1]]
+            assert ticks and all(float(t).is_integer() for t in ticks), ticks
+            assert ax.get_ylim()[0] == 0 and ax.get_ylim()[1] >= 1
+        # n = 2: one thin line per seed plus the mean, and no SE band.
+        assert len(ax.get_lines()) == 3 and not ax.collections, ax.get_title()
+    plt.close(fig)
