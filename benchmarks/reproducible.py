@@ -83,6 +83,8 @@ def main() -> None:
         return
     result: dict = {"hidden": args.hidden, "batch": args.batch, "calls": args.calls}
     for path, rounds in (("eager", args.rounds), ("compiled", args.compiled_rounds)):
+        if rounds < 1:
+            continue
         runs = {False: [], True: []}
         for _ in range(rounds):
             for setting in (False, True):

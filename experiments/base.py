@@ -194,7 +194,7 @@ def agent_config() -> ml_collections.ConfigDict:
     # D-REPRO-1: bitwise-stable CPU numerics (srlvic/numerics.py): torch's portable kernels
     # (ATEN_CPU_CAPABILITY=default), MKL's reproducible path (MKL_CBWR=COMPATIBLE), baseline-ISA
     # compiled code, deterministic algorithms, fixed threads, so the same seed gives the same
-    # records on any x86-64 machine. Off by default: it costs 35-40 % of the learner's updates
+    # records on any x86-64 machine. Off by default: it costs 35-52 % of the learner's updates
     # per second at the quick width (benchmarks/reproducible.py, docs/benchmarks.md), over the
     # 15 % a default may cost; turn it on to make records another machine can reproduce.
     a.reproducible = False
