@@ -43,7 +43,8 @@ from srlvic import checkpoints, compiling, offline, records
 from srlvic.agents import update_risk
 from srlvic.final_test import final_test
 from srlvic.obs import ObsScaler
-from srlvic.rollout import (
+from srlvic.rollout import (  # noqa: F401  FINAL_TEST_SEED_BASE: re-exported for the tools
+    FINAL_TEST_SEED_BASE,
     EpisodeResult,
     Transition,
     eval_env_seed,

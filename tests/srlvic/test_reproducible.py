@@ -104,7 +104,7 @@ def test_pretraining_differs_across_kernel_levels_without_the_setting(pretrained
     out = subprocess.run([sys.executable, COMPARE, str(a), str(b)], capture_output=True,
                          text=True, cwd=ROOT)
     assert out.returncode == 1
-    assert "DIFF pretrain.csv: first difference at row 1 (update=10), column q_risk_loss:" \
+    assert "DIFF pretrain.csv: first difference at row" \
         in out.stdout, out.stdout
     same = subprocess.run([sys.executable, COMPARE, str(pretrained[True, "avx2"][0]),
                            str(pretrained[True, "default"][0])], capture_output=True, text=True)

@@ -68,12 +68,15 @@ def test_audit_of_a_smoke_trial(trial):
     out = trial / safety.AUDIT_DIR
     summary = json.loads((out / safety.SUMMARY_JSON).read_text())
     f = summary["flat"]
-    assert summary["unreached_contact_states"] == []  # every wall orientation and the balls
-    assert f["states_contact"] == 5 * 4 and f["states_records"] == 6
+    # shape_1's middle straight (the +x one, walls +y/-y) holds the ball row (D-CAL-7): no wall
+    # site there; every other wall orientation and the balls are reached at every force.
+    assert sorted(summary["unreached_contact_states"]) == sorted(
+        f"{site}@{force:g}" for site in ("wall+y", "wall-y") for force in (5, 10, 15, 20))
+    assert f["states_contact"] == 3 * 4 and f["states_records"] == 6
     with open(out / safety_audit.ROWS_CSV, newline="") as fh:
         rows = list(csv.DictReader(fh))
     per_state = {"records": 4 + 8, "contact": 3 + 8}  # task, recovery, gate (recorded), grid
-    assert len(rows) == 6 * per_state["records"] + 20 * per_state["contact"]
+    assert len(rows) == 6 * per_state["records"] + 3 * 4 * per_state["contact"]
     assert list(rows[0]) == list(safety_audit.ROW_COLUMNS)
     # The replay reproduces the trial's own records exactly.
     assert f["replay_error_max_m"] < 1e-9 and f["replay_force_error_max_n"] < 1e-6
@@ -118,4 +121,4 @@ def test_audit_with_the_gate_rechecked(trial, tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
     f = json.loads((tmp_path / "a" / safety.SUMMARY_JSON).read_text())["flat"]
     assert f["gate_recheck"] is True and f["gate_fallback"] == "along_force"
-    assert f["states_contact"] == 5 and not (trial / safety.AUDIT_DIR / "x").exists()
+    assert f["states_contact"] == 3 and not (trial / safety.AUDIT_DIR / "x").exists()
