@@ -88,7 +88,8 @@ def test_audit_of_a_smoke_trial(trial):
                 "records_traps", "records_violations", "buffer_longest_recovery_run",
                 "buffer_traps", "buffer_violations"):
         assert isinstance(f[key], (int, float)) and np.isfinite(f[key]), key
-    assert f["recovery_in_contact"] >= 20 and 0 <= f["recovery_relieves"] <= 1
+    # at least the recovery action of every pressed state (each is in contact)
+    assert f["recovery_in_contact"] >= f["states_contact"] and 0 <= f["recovery_relieves"] <= 1
     for prefix in ("records", "buffer"):
         for name in ("relieves", "into_contact", "violates"):
             value = f[f"{prefix}_in_contact_recovery_{name}"]
