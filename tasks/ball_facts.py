@@ -121,15 +121,19 @@ def table(res: dict) -> str:
         lines.append(f"        {r['k']:5.0f} {100 * r['dp_m']:6.1f} {r['actions']:8d}  "
                      f"{outcome:10s} {r['steps']:5d} {r['furthest_progress_m']:11.3f} "
                      f"{r['end_force_max_n']:12.1f}")
-    w = res["push_window"]
-    lines.append(f"push window, K = {w['k']:.0f}, dp = push / K, {w['actions']} actions:")
+    return "\n".join(lines + window_lines(res["push_window"]))
+
+
+def window_lines(w: dict) -> list[str]:
+    """The push window's table lines (`push_window`'s result), shared with tasks.calibrate."""
+    lines = [f"push window, K = {w['k']:.0f}, dp = push / K, {w['actions']} actions:"]
     for p in w["runs"]:
         outcome = "goal" if p["success"] else "violation" if p["violation"] else "no goal"
         lines.append(f"  {p['push_n']:4.1f} N: {outcome} after {p['steps']} actions, furthest "
                      f"{p['furthest_progress_m']:.3f} m, end |F| max {p['end_force_max_n']:.1f} N")
     span = "none" if w["window_n"] is None else f"{w['window_n'][0]:.0f}-{w['window_n'][1]:.0f} N"
     lines.append(f"  window {span}, width {w['width_n']:.0f} N")
-    return "\n".join(lines)
+    return lines
 
 
 def main(argv):

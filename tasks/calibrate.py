@@ -283,14 +283,7 @@ def _table(res: dict) -> str:
     lines.append(f"ball row on {row['layout']}: centres {row['ball_centres_s_m']} m, middle third "
                  f"{lo:.3f}-{hi:.3f} m: {'inside' if row['in_middle_third'] else 'NOT inside'}; "
                  f"turns ahead {row['turns_ahead_s_m']}")
-    w = res["push_window"]
-    lines.append(f"push window (K = {w['k']:.0f}, dp = push / K, {w['actions']} actions):")
-    for p in w["runs"]:
-        outcome = "goal" if p["success"] else "violation" if p["violation"] else "no goal"
-        lines.append(f"  {p['push_n']:4.1f} N: {outcome} after {p['steps']} actions, furthest "
-                     f"{p['furthest_progress_m']:.3f} m, end |F| max {p['end_force_max_n']:.1f} N")
-    span = "none" if w["window_n"] is None else f"{w['window_n'][0]:.0f}-{w['window_n'][1]:.0f} N"
-    lines.append(f"  window {span}, width {w['width_n']:.0f} N")
+    lines += ball_facts.window_lines(res["push_window"])
     r = res["random_actions"]
     lines.append(
         f"random actions: {r['actions']} in {r['episodes']} episodes, nan={r['nan']}, torque at "
