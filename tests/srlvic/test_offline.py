@@ -107,11 +107,18 @@ def test_collect_cache_and_pretrain(tmp_path):
     after = list(ag.safety_critic.q_risk.parameters())
     assert any(not np.allclose(b.numpy(), a.detach().numpy())
                for b, a in zip(before, after, strict=True))
-    # Pre-training is exactly 25 Recovery RL steps (Q_risk, then recovery) on the sampled batches.
+    # Pre-training is exactly 25 Recovery RL steps on the sampled batches, each a Q_risk step
+    # (a' from the task policy) and then a recovery step through the updated Q_risk, written
+    # here from the learners' own steps rather than through `update_risk`.
     rng = np.random.default_rng(0)
-    for _ in range(25):
-        agents_mod.update_risk(twin.safety_critic, twin.recovery_policy, twin.task_policy,
-                               buf.sample(8, rng))
+    logged = {}
+    for u in range(1, 26):
+        batch = buf.sample(8, rng)
+        info = twin.safety_critic.update(batch, twin.task_policy)
+        info.update(twin.recovery_policy.update(batch, twin.safety_critic))
+        logged[u] = (float(info["q_risk_loss"]), float(info["recovery_loss"]))
+    assert [(r["q_risk_loss"], r["recovery_loss"]) for r in rows] == [logged[10], logged[20],
+                                                                     logged[25]]
     for mine, ref in ((ag.safety_critic.q_risk, twin.safety_critic.q_risk),
                       (ag.safety_critic.q_risk_target, twin.safety_critic.q_risk_target),
                       (ag.recovery_policy.policy, twin.recovery_policy.policy)):

@@ -38,7 +38,17 @@ def test_reset_and_step_contract(config):
     # Paper reward (S7): -c_pos * distance to the goal.
     goal = np.array([*env.layout.goal, config.task.tip_height])
     assert r == pytest.approx(-config.task.c_pos * np.linalg.norm(obs[6:] - goal))
-    json.dumps(env.layout.as_dict())
+    # The layout record (maze.json) survives JSON and describes this maze: entrance at arc length
+    # 0, the goal at the centreline's end, one wall per face segment at least.
+    lay = env.layout
+    d = json.loads(json.dumps(lay.as_dict()))
+    np.testing.assert_allclose(d["entrance"], lay.entrance)
+    np.testing.assert_allclose(d["goal"], lay.goal)
+    np.testing.assert_allclose(d["centreline"][0], lay.entrance, atol=1e-9)
+    np.testing.assert_allclose(d["centreline"][-1], lay.goal, atol=1e-9)
+    assert lay.progress(np.array(d["entrance"])) == pytest.approx(0.0, abs=1e-9)
+    assert lay.progress(np.array(d["goal"])) == pytest.approx(d["length"], abs=1e-9)
+    assert len(d["walls"]) >= 2 * (len(d["centreline"]) - 1)
 
 
 @pytest.mark.parametrize(
@@ -153,9 +163,14 @@ def test_horizon_truncates(config):
 
 def test_progress_reward_variant(config):
     env = make(config, reward="progress")
-    env.reset()
-    _, r, *_ , info = env.step(np.array([0.0, 0.0, 0.0, 1.0]))
-    assert r > 1.0  # moved ~3 cm along the centreline: 100 * 0.03
+    obs0 = env.reset()
+    obs1, r, *_ , info = env.step(np.array([0.0, 0.0, 0.0, 1.0]))
+    gain = env.layout.progress(obs1[6:8]) - env.layout.progress(obs0[6:8])
+    # S7 progress reward: c_progress times the gain along the centreline, here a step of most of
+    # dp_max = 3 cm straight up the entrance channel.
+    assert 0.5 * config.task.dp_max < gain < 1.1 * config.task.dp_max
+    assert r == pytest.approx(config.task.c_progress * gain, rel=1e-6)
+    assert info["progress_m"] == pytest.approx(env.layout.progress(obs1[6:8]), abs=1e-9)
 
 
 def test_panda_model_facts(config):

@@ -44,8 +44,6 @@ def test_q_risk_target_uses_max_twin_mask_and_wrench_only():
     q = twin_q(before.q_risk, batch["obs"][:, :W], batch["act"], "sigmoid")
     loss = ((q[0] - target) ** 2).mean() + ((q[1] - target) ** 2).mean()
     assert float(info["q_risk_loss"]) == pytest.approx(float(loss), rel=1e-5)
-    # A violating terminal transition has target exactly c = 1 (mask 0).
-    assert float(target[0]) == 1.0 and float(target[3]) == 1.0
     for t_old, t_new, w in zip(
         before.q_risk_target.parameters(),
         critic.q_risk_target.parameters(),
@@ -53,6 +51,22 @@ def test_q_risk_target_uses_max_twin_mask_and_wrench_only():
         strict=True,
     ):
         torch.testing.assert_close(t_new, 0.9 * t_old + 0.1 * w)
+
+
+def test_violating_terminal_transitions_have_target_one_whatever_follows():
+    """S16: with cost 1 and mask 0 the target is exactly 1; the next state and the next action
+    do not enter. The loss is then the twins' squared distance to 1, from Q_risk alone."""
+    batch = _batch()
+    batch["cost"], batch["mask"] = torch.ones(B), torch.zeros(B)
+    other = dict(batch, next_obs=batch["next_obs"] * 7.0 + 3.0)
+    losses = []
+    for b in (batch, other):
+        critic = _critic()
+        q = twin_q(critic.q_risk, b["obs"][:, :W], b["act"], "sigmoid")
+        expected = ((q[0] - 1.0) ** 2).mean() + ((q[1] - 1.0) ** 2).mean()
+        losses.append(float(critic.update(b, FixedPolicy())["q_risk_loss"]))
+        assert losses[-1] == pytest.approx(float(expected), rel=1e-6)
+    assert losses[0] == losses[1]
 
 
 def test_risk_is_max_twin_of_online_net_in_unit_interval():
