@@ -1,5 +1,6 @@
-"""The trial identity hash (S36) of a config as plain JSON data, shared by the launcher
-(`srlvic.identity.config_hash`) and the analysis, which imports no training code.
+"""The canonical hash, and the trial identity hash (S36) of a config as plain JSON data, shared by
+the launcher (`srlvic.identity.config_hash`, `srlvic.offline.collection_hash`) and the analysis,
+which imports no training code.
 
 sha256 of the JSON of the resolved config with sorted keys, separators (",", ":") and no NaN,
 without the keys that cannot act on it (`identity_view`).
@@ -30,7 +31,12 @@ def identity_view(config: dict[str, Any]) -> dict[str, Any]:
     return config
 
 
+def canonical_sha256(data: Any) -> str:
+    """sha256 (hex) of the canonical JSON of plain data: sorted keys, separators (",", ":"), no
+    NaN. The one canonical hash: the trial identity and the offline dataset key use it."""
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
 def config_hash(config: dict[str, Any]) -> str:
-    text = json.dumps(identity_view(config), sort_keys=True, separators=(",", ":"),
-                      allow_nan=False)
-    return hashlib.sha256(text.encode()).hexdigest()
+    return canonical_sha256(identity_view(config))

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from analysis import confighash
 from srlvic import records, rollout
 from srlvic.compiling import compile_done, compile_starts, risk_key
 from srlvic.obs import ObsScaler
@@ -126,8 +127,8 @@ def _collect(config, make_env, rng, on_progress) -> tuple[dict[str, np.ndarray],
 
 
 def collection_hash(config) -> str:
-    text = json.dumps(collection_config(config), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+    """The dataset key: the canonical hash of what the collection depends on, 16 hex digits."""
+    return confighash.canonical_sha256(collection_config(config))[:16]
 
 
 def dataset_paths(dataset_dir: str | os.PathLike, digest: str) -> tuple[Path, Path]:
