@@ -6,7 +6,6 @@ is allowed).
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from typing import Any
 
@@ -31,7 +30,7 @@ def in_reach(xy, origin) -> bool:
             and -REACH_MARGIN <= y <= g.Y_TOP + REACH_MARGIN - g.Y_SLOPE * max(x, 0.0))
 
 
-def _layout_points(flat: dict[str, Any], directory: str):
+def _layout_points(flat: dict[str, Any]):
     """(vertices and goal, what) of the config's layout in the maze frame; None if unknown."""
     import numpy as np
 
@@ -45,7 +44,7 @@ def _layout_points(flat: dict[str, Any], directory: str):
         return np.array([(lo, 0), (hi, 0), (hi, top), (0, g.Y_TOP), (lo, g.Y_TOP)]), "region"
     try:
         spec = g.spec_for(name) if g.is_generated(name) else layouts.read_layout_file(
-            os.path.join(directory, f"{name}.json"))
+            layouts.layout_file(name))
         lay = layouts.Layout(spec, flat["task.channel_width"], flat["task.wall_thickness"],
                              flat["task.corner_chamfer"])
     except Exception:  # the layout rules have said what is wrong with it
@@ -53,11 +52,11 @@ def _layout_points(flat: dict[str, Any], directory: str):
     return np.vstack([lay.centreline, lay.goal[None]]), "centreline"
 
 
-def reach(flat: dict[str, Any], directory: str) -> tuple[str, Any, str] | None:
+def reach(flat: dict[str, Any]) -> tuple[str, Any, str] | None:
     """The layout's goal and every centreline vertex in reach (the region is convex, so the
-    straights between them are too; D-REL-6). `directory`: tasks/layouts/."""
+    straights between them are too; D-REL-6); the layout is found on its search path (D-LAY-1)."""
     origin = flat.get("task.maze_origin")
-    found = _layout_points(flat, directory)
+    found = _layout_points(flat)
     if found is None or origin is None:
         return None
     points, what = found
@@ -90,8 +89,8 @@ def constraint_capacity(flat: dict[str, Any]) -> tuple[str, Any, str] | None:
             f"agent.constraint_capacity >= {transitions}")
 
 
-def check(flat: dict[str, Any], directory: str, fail: Callable[[str, Any, str], None]) -> None:
+def check(flat: dict[str, Any], fail: Callable[[str, Any, str], None]) -> None:
     """`fail(path, value, allowed)` for the first bound a flat config breaks."""
-    for problem in (reach(flat, directory), constraint_capacity(flat)):
+    for problem in (reach(flat), constraint_capacity(flat)):
         if problem is not None:
             fail(*problem)

@@ -50,14 +50,19 @@ def layout_dir() -> str:
     return os.path.join(roots[0], "layouts") if roots else ""
 
 
+def layout_path(name: Any) -> str | None:
+    """The file of layout `name` on the layout search path (D-LAY-1), or None."""
+    from tasks import layouts
+
+    found = layouts.layout_file(name) if isinstance(name, str) else None
+    return None if found is None else str(found)
+
+
 def available_layouts() -> list[str]:
-    """Layout names as found on disk (tasks/layouts/<name>.json), sorted."""
-    directory = layout_dir()
-    if not os.path.isdir(directory):
-        return []
-    return sorted(f[:-5] for f in os.listdir(directory) if f.endswith(".json"))
+    """Layout names as found on disk (the layout search path, D-LAY-1), sorted."""
+    from tasks import layouts
 
-
+    return layouts.available_layouts()
 
 
 def _check_layout_file(flat: dict[str, Any]) -> None:
@@ -77,7 +82,7 @@ def _check_layout_file(flat: dict[str, Any]) -> None:
         if generated:
             spec = generate_layout.spec_for(name)
         else:
-            spec = layouts.read_layout_file(os.path.join(layout_dir(), f"{name}.json"))
+            spec = layouts.read_layout_file(layout_path(name))
         layouts.check_layout(spec, name, *geometry)
     except layouts.LayoutError as err:
         raise ConfigError(f"config.task.layout={name!r}: {err}") from None
@@ -89,7 +94,9 @@ def _listed_offline_points(layout: Any) -> int | None:
 
     if generate_layout.is_generated(layout):
         return generate_layout.DEFAULT_POINTS
-    path = os.path.join(layout_dir(), f"{layout}.json")
+    path = layout_path(layout)
+    if path is None:
+        return None
     try:
         with open(path) as f:
             return len(json.load(f).get("offline_points_s", []))
@@ -103,8 +110,9 @@ def layout_name(v: Any) -> str | None:
     names = available_layouts()
     if v in names or generate_layout.is_generated(v):
         return None
-    return ("must be a layout in tasks/layouts/ (" + (", ".join(names) or "none found") +
-            "), gen:<seed> (a generated layout) or gen:* (a new generated one every episode)")
+    return ("must be a layout in tasks/layouts/ or $SRLVIC_LAYOUT_PATH ("
+            + (", ".join(names) or "none found")
+            + "), gen:<seed> (a generated layout) or gen:* (a new generated one every episode)")
 
 
 def scenario_name(v: Any) -> str | None:
@@ -331,7 +339,7 @@ def _cross_checks(flat: dict[str, Any]) -> None:
         _fail("offline.num_points", points,
               f"must be {listed}: the offline points layout {flat['task.layout']!r} lists (S21)")
     from srlvic import bounds  # the arm's reach, the constraint buffer (D-REL-6, D-REL-9)
-    bounds.check(flat, layout_dir(), _fail)
+    bounds.check(flat, _fail)
 
 
 def _most_transitions(flat: dict[str, Any]) -> int | None:

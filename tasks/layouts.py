@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import pathlib
 from dataclasses import dataclass
 from typing import Any
@@ -49,8 +50,29 @@ class LayoutError(ValueError):
     """A layout file that cannot be used; str() is the one-line message for the user."""
 
 
+# D-LAY-1: more layout directories, searched before tasks/layouts/ (os.pathsep-separated), so a
+# user's own mazes need no write into the installed package.
+LAYOUT_PATH_ENV = "SRLVIC_LAYOUT_PATH"
+
+
+def layout_dirs() -> list[pathlib.Path]:
+    """The directories searched for `<name>.json`, first match wins: $SRLVIC_LAYOUT_PATH's, then
+    tasks/layouts/."""
+    extra = [pathlib.Path(d) for d in os.environ.get(LAYOUT_PATH_ENV, "").split(os.pathsep) if d]
+    return [*extra, LAYOUT_DIR]
+
+
+def layout_file(name: str) -> pathlib.Path | None:
+    """The file of layout `name` on the search path, or None."""
+    for directory in layout_dirs():
+        path = directory / f"{name}.json"
+        if path.is_file():
+            return path
+    return None
+
+
 def available_layouts() -> list[str]:
-    return sorted(p.stem for p in LAYOUT_DIR.glob("*.json"))
+    return sorted({p.stem for d in layout_dirs() if d.is_dir() for p in d.glob("*.json")})
 
 
 @dataclass(frozen=True)
@@ -388,8 +410,8 @@ def load_layout(
 ) -> Layout:
     """A named layout (tasks/layouts/<name>.json); `tasks.generate_layout.load_layout` also
     builds the generated ones (gen:<seed>)."""
-    path = LAYOUT_DIR / f"{name}.json"
-    if not path.exists():
+    path = layout_file(name)
+    if path is None:
         raise ValueError(f"unknown layout {name!r}; available: {', '.join(available_layouts())}")
     spec = read_layout_file(path)
     check_layout(spec, name, channel_width, wall_thickness, corner_chamfer)

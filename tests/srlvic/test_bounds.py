@@ -61,17 +61,18 @@ def test_every_named_and_generated_layout_is_in_reach():
         config_checks.validate(config)
 
 
-def test_a_layout_with_a_10_m_straight_is_out_of_reach(tmp_path):
+def test_a_layout_with_a_10_m_straight_is_out_of_reach(tmp_path, monkeypatch):
     spec = json.loads(open(os.path.join(config_checks.layout_dir(), "straight.json")).read())
     spec.update(name="long", segments=[{"straight": 10.0}])
     (tmp_path / "long.json").write_text(json.dumps(spec))
+    monkeypatch.setenv("SRLVIC_LAYOUT_PATH", str(tmp_path))  # D-LAY-1
     config = srl_vic.get_config("smoke")
     config.task.layout = "long"
-    path, value, allowed = bounds.reach(_flat(config), str(tmp_path))
+    path, value, allowed = bounds.reach(_flat(config))
     assert (path, value) == ("task.layout", "long")
     assert "reaches (0.000, 10.000) m" in allowed and "outside the arm's reach" in allowed
     config.task.layout = "straight"
-    assert bounds.reach(_flat(config), config_checks.layout_dir()) is None
+    assert bounds.reach(_flat(config)) is None
 
 
 def test_a_maze_moved_out_of_reach_exits_2(tmp_path):

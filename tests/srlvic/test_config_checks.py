@@ -127,26 +127,22 @@ def test_constant_stiffness_in_range_is_valid():
 
 # ------------------------------------------------------------------- issue 11: files and sizes
 @pytest.fixture()
-def layout_file():
-    """Writes tasks/layouts/<unique>.json (the validator lists layouts from disk) and removes it."""
+def layout_file(tmp_path_factory, monkeypatch):
+    """Writes <unique>.json into a temporary directory on the layout search path
+    ($SRLVIC_LAYOUT_PATH, D-LAY-1; subprocesses inherit it), never into tasks/layouts/."""
     import uuid
 
-    from tasks.layouts import LAYOUT_DIR
-
-    written = []
+    directory = tmp_path_factory.mktemp("layouts")
+    monkeypatch.setenv("SRLVIC_LAYOUT_PATH", str(directory))
 
     def write(text_or_spec) -> str:
         name = f"zz_test_{uuid.uuid4().hex[:8]}"
-        path = LAYOUT_DIR / f"{name}.json"
         if isinstance(text_or_spec, dict):
             text_or_spec = json.dumps(dict(text_or_spec, name=name))
-        path.write_text(text_or_spec)
-        written.append(path)
+        (directory / f"{name}.json").write_text(text_or_spec)
         return name
 
     yield write
-    for path in written:
-        path.unlink(missing_ok=True)
 
 
 def _one_line_exit_2(result, *words):

@@ -130,3 +130,19 @@ def test_broken_json_names_the_file(tmp_path):
     path.write_text('{"name": "broken", "segments": [')
     with pytest.raises(LayoutError, match=r"broken\.json: broken JSON .* line 1"):
         read_layout_file(path)
+
+
+def test_layout_search_path_comes_first(tmp_path, monkeypatch):
+    """D-LAY-1: $SRLVIC_LAYOUT_PATH's directories are searched before tasks/layouts/."""
+    from tasks import layouts
+
+    spec = json.loads((LAYOUT_DIR / "straight.json").read_text())
+    (tmp_path / "mine.json").write_text(json.dumps(dict(spec, name="mine")))
+    (tmp_path / "shape_1.json").write_text(json.dumps(dict(spec, name="shape_1")))
+    assert "mine" not in layouts.available_layouts()
+    monkeypatch.setenv("SRLVIC_LAYOUT_PATH", str(tmp_path))
+    assert {"mine", "shape_1", "straight"} <= set(layouts.available_layouts())
+    assert layouts.layout_file("mine") == tmp_path / "mine.json"
+    assert layouts.layout_file("shape_1") == tmp_path / "shape_1.json"  # first match wins
+    assert layouts.layout_file("straight") == LAYOUT_DIR / "straight.json"
+    assert layouts.layout_file("nowhere") is None
