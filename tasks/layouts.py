@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import pathlib
 from dataclasses import dataclass
 from typing import Any
@@ -37,8 +36,14 @@ from typing import Any
 import numpy as np
 
 from tasks.layout_geometry import closest_non_adjacent, inside_wall
+from tasks.layout_path import (  # noqa: F401 (the search path, re-exported)
+    LAYOUT_DIR,
+    LAYOUT_PATH_ENV,
+    available_layouts,
+    layout_dirs,
+    layout_file,
+)
 
-LAYOUT_DIR = pathlib.Path(__file__).parent / "layouts"
 LAYOUT_KEYS = ("name", "description", "heading", "segments", "offline_points_s", "extra_walls",
                "ball_start_s")
 REQUIRED_KEYS = ("name", "heading", "segments")
@@ -48,31 +53,6 @@ _SAMPLE_STEP = 0.005
 
 class LayoutError(ValueError):
     """A layout file that cannot be used; str() is the one-line message for the user."""
-
-
-# D-LAY-1: more layout directories, searched before tasks/layouts/ (os.pathsep-separated), so a
-# user's own mazes need no write into the installed package.
-LAYOUT_PATH_ENV = "SRLVIC_LAYOUT_PATH"
-
-
-def layout_dirs() -> list[pathlib.Path]:
-    """The directories searched for `<name>.json`, first match wins: $SRLVIC_LAYOUT_PATH's, then
-    tasks/layouts/."""
-    extra = [pathlib.Path(d) for d in os.environ.get(LAYOUT_PATH_ENV, "").split(os.pathsep) if d]
-    return [*extra, LAYOUT_DIR]
-
-
-def layout_file(name: str) -> pathlib.Path | None:
-    """The file of layout `name` on the search path, or None."""
-    for directory in layout_dirs():
-        path = directory / f"{name}.json"
-        if path.is_file():
-            return path
-    return None
-
-
-def available_layouts() -> list[str]:
-    return sorted({p.stem for d in layout_dirs() if d.is_dir() for p in d.glob("*.json")})
 
 
 @dataclass(frozen=True)

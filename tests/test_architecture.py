@@ -1,7 +1,9 @@
 """The layout rules of the project (docs/decisions.md D-ARCH-*), read from the source with `ast`.
 
 - One direction of dependency: `tasks/` imports nothing from `srlvic/`, `analysis/` or
-  `experiments/`; `analysis/` imports nothing from `srlvic/`, `tasks/` or `experiments/`.
+  `experiments/`; `analysis/` imports nothing from `srlvic/`, `tasks/` or `experiments/`;
+  `srlvic/` nothing from `experiments/`. Relative imports and modules loaded by file path count
+  (DECLARED lists the edges the rules allow by name, D-ARCH-7).
 - No import circle between the project's modules (imports inside functions count too: they
   still tie two modules to each other).
 - No module over MAX_MODULE_LINES lines, no function over MAX_FUNCTION_LINES (config builders
@@ -22,7 +24,11 @@ SOURCE_DIRS = (*PACKAGES, "benchmarks", "scripts")
 FORBIDDEN = {
     "tasks": {"srlvic", "analysis", "experiments"},
     "analysis": {"srlvic", "tasks", "experiments"},
+    "srlvic": {"experiments"},  # experiments -> srlvic: the framework never reads a declaration
 }
+# Declared edges against the rule (D-ARCH-7): the tasks tools' default --config is the
+# experiments' base file, read by config_flags as the config to run, never imported as code.
+DECLARED = {("tasks/cli.py", "experiments.base")}
 MAX_MODULE_LINES = 400
 MAX_FUNCTION_LINES = 80
 # Declared config builders: data written as code, one field per line, read top to bottom.
@@ -41,17 +47,52 @@ def source_files(*dirs: str) -> list[Path]:
     return sorted(p for d in dirs for p in (ROOT / d).rglob("*.py"))
 
 
-def imported_names(path: Path) -> set[str]:
-    """Every module name `path` imports, at the top or inside a function; for
-    `from a.b import c` both `a.b` and `a.b.c` (c may be a submodule)."""
+def _absolute(node: ast.ImportFrom, path: Path, root: Path) -> str | None:
+    """The absolute module of `from .x import y` in `path` (None if it climbs above `root`)."""
+    if node.level == 0:
+        return node.module
+    package = path.relative_to(root).parent.parts
+    if node.level - 1 > len(package):
+        return None
+    base = package[: len(package) - (node.level - 1)]
+    return ".".join([*base, *([node.module] if node.module else [])]) or None
+
+
+def _path_loads(tree: ast.AST, root: Path) -> set[str]:
+    """Modules loaded by file path: a `/`-joined chain of string constants (`ROOT / "experiments"
+    / "base.py"`) or one string ("experiments/base.py") that names a project .py file."""
     names: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in ast.walk(tree):
+        parts: list[str] = []
+        if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Div):
+            stack: list[ast.AST] = [node]
+            while stack:
+                n = stack.pop()
+                if isinstance(n, ast.BinOp) and isinstance(n.op, ast.Div):
+                    stack.extend([n.right, n.left])
+                elif isinstance(n, ast.Constant) and isinstance(n.value, str):
+                    parts.append(n.value)
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str):
+            parts = [node.value]
+        rel = "/".join(parts)
+        if rel.endswith(".py") and rel.split("/")[0] in PACKAGES and (root / rel).is_file():
+            names.add(rel[:-3].replace("/", ".").removesuffix(".__init__"))
+    return names
+
+
+def imported_names(path: Path, root: Path = ROOT) -> set[str]:
+    """Every module name `path` imports, at the top or inside a function, relative imports made
+    absolute; for `from a.b import c` both `a.b` and `a.b.c` (c may be a submodule); and every
+    project module it loads by file path."""
+    names: set[str] = set()
+    tree = ast.parse(path.read_text())
+    for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             names.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            names.add(node.module)
-            names.update(f"{node.module}.{a.name}" for a in node.names)
-    return names
+        elif isinstance(node, ast.ImportFrom) and (module := _absolute(node, path, root)):
+            names.add(module)
+            names.update(f"{module}.{a.name}" for a in node.names)
+    return names | _path_loads(tree, root)
 
 
 def project_graph() -> dict[str, set[str]]:
@@ -99,8 +140,28 @@ def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 @pytest.mark.parametrize("package", sorted(FORBIDDEN))
 def test_dependency_direction(package):
     bad = [(str(p.relative_to(ROOT)), name) for p in source_files(package)
-           for name in sorted(imported_names(p)) if name.split(".")[0] in FORBIDDEN[package]]
+           for name in sorted(imported_names(p)) if name.split(".")[0] in FORBIDDEN[package]
+           and (str(p.relative_to(ROOT)), name) not in DECLARED]
     assert not bad, f"{package}/ must not import {sorted(FORBIDDEN[package])}: {bad}"
+
+
+def test_the_import_reader_sees_relative_imports_and_path_loads(tmp_path):
+    (tmp_path / "experiments").mkdir()
+    (tmp_path / "experiments" / "base.py").write_text("")
+    pkg = tmp_path / "tasks" / "sub"
+    pkg.mkdir(parents=True)
+    (pkg / "m.py").write_text(
+        "from . import x\nfrom ..y import z\nimport pathlib\n"
+        "BASE = pathlib.Path(__file__).parents[2] / 'experiments' / 'base.py'\n"
+        "OTHER = 'experiments/base.py'\nNOT = 'experiments/none.py'\n")
+    names = imported_names(pkg / "m.py", tmp_path)
+    assert {"tasks.sub", "tasks.sub.x", "tasks.y", "tasks.y.z", "experiments.base"} <= names
+    assert "experiments.none" not in names
+
+
+def test_declared_edges_still_exist():
+    """A declared exception that the code no longer has must leave DECLARED."""
+    assert all(name in imported_names(ROOT / path) for path, name in DECLARED)
 
 
 def test_no_import_circle():
