@@ -13,14 +13,18 @@ judged). Then each finding gets a verdict:
 
 - F1: SRL-VIC has the best mean ratio of the four, and successes in every seed.
 - F2: Std_RL-VIC has the second-best mean ratio, with successes.
-- F3: SRL-K300 has the fewest mean violations and never succeeds (training and final test); where
-  its recorded episodes end relative to the balls is shown from steps.csv (ball columns).
+- F3: SRL-K300 has the fewest mean violations, never succeeds (training and final test) and is
+  stuck at the obstacles: from the second half of training, every recorded (steps.csv) SRL-K300
+  episode that does not violate ends with the peg in front of or inside the ball row.
 - F4: SRL-K1000 succeeds and violates more than SRL-VIC (mean V).
 - F5: the final SRL-VIC policy succeeds in at least 95 of 100 test episodes with at most 1
   violation, in every seed (the paper: 100 / 100, 0).
 
-A ratio finding counts only when there are successes: a ranking among experiments without any
-success is "not reproduced" whatever the ratios say. Nothing here imports training code.
+F1 and F2 also say whether their ranking is settled over seeds: an exact one-sided Mann-Whitney
+test of the ratios against each other role, settled at p <= 0.05 (3 seeds against 3 can just
+reach it, and only with no overlap). A ratio finding counts only when there are successes: a
+ranking among experiments without any success is "not reproduced" whatever the ratios say.
+Nothing here imports training code.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ from absl import app, flags
 from analysis.clihelp import help_exits_zero
 from analysis.ladder import ladder_table
 from analysis.load import Runs, config_value, load_runs, progress_along
+from analysis.metrics import mann_whitney_greater
 from analysis.trialtime import trial_time
 
 ROLES = ("SRL-VIC", "Std_RL-VIC", "SRL-K300", "SRL-K1000")
@@ -105,6 +110,8 @@ def episode_ends(runs: Runs) -> pd.DataFrame:
         reach = (float(config_value(trial.config, "task.ball_radius", 0.02))
                  + float(config_value(trial.config, "task.peg_radius", 0.015)) + CONTACT_MARGIN)
         last_rows = st.sort_values("step").groupby("episode").tail(1)
+        flags = _episode_flags(runs.episodes, key)
+        half = (max(flags) + 1) / 2.0 if flags else float("inf")
         for _, r in last_rows.iterrows():
             peg = np.array([[r["px"], r["py"]]])
             bxy = np.array([[r[f"{b}_x"], r[f"{b}_y"]] for b in balls], dtype=float)
@@ -114,9 +121,22 @@ def episode_ends(runs: Runs) -> pd.DataFrame:
                 "seed": int(key[2]), "episode": int(r["episode"]), "steps": int(r["step"]),
                 "peg_progress_m": float(progress_along(line, peg)[0]),
                 "rear_ball_progress_m": float(progress_along(line, bxy).min()),
+                "front_ball_progress_m": float(progress_along(line, bxy).max()),
+                "reach_m": reach,
                 "at_balls": bool(np.linalg.norm(bxy - peg, axis=1).min() < reach),
+                "violation": flags.get(int(r["episode"]), False),
+                "late": int(r["episode"]) >= half,
             })
     return pd.DataFrame(rows)
+
+
+def _episode_flags(episodes: pd.DataFrame, key: tuple) -> dict[int, bool]:
+    """episode -> violated, for one (group, experiment, seed) of episodes.csv."""
+    if episodes.empty:
+        return {}
+    e = episodes[(episodes["group"] == key[0]) & (episodes["experiment"] == key[1])
+                 & (episodes["seed"] == key[2])]
+    return {int(k): bool(v) for k, v in zip(e["episode"], e["violation"], strict=True)}
 
 
 def _per_seed(df: pd.DataFrame, col: str) -> str:
@@ -147,23 +167,60 @@ def _ratios(by, mean, ranked) -> str:
                      f"S {_per_seed(by[r], 'successes')}" for r in ranked)
 
 
+def _in_the_row(e: pd.DataFrame) -> pd.Series:
+    """The peg ends in front of (within reach of the rearmost ball) or inside the ball row."""
+    return ((e["peg_progress_m"] >= e["rear_ball_progress_m"] - e["reach_m"])
+            & (e["peg_progress_m"] <= e["front_ball_progress_m"]))
+
+
 def _f3(by, mean, ends: pd.DataFrame) -> tuple[bool, str]:
+    """F3 as the paper states it: fewest violations, no success, and stuck at the obstacles,
+    judged on training episodes after the warm-up: every recorded non-violating SRL-K300 episode
+    of the second half of training ends in front of or inside the ball row."""
     k3 = by["SRL-K300"]
     fewest = min(mean, key=lambda r: mean[r][1]) == "SRL-K300"
     never = int(k3["successes"].sum()) == 0 and int(k3["test_successes"].fillna(0).sum()) == 0
-    where, stuck = "", True
+    where, stuck = "; no recorded K300 episode (steps.csv) to see where it stops", False
     if not ends.empty and (ends["role"] == "SRL-K300").any():
         e = ends[ends["role"] == "SRL-K300"]
-        where = (f"; recorded K300 episodes ending at the balls: {int(e['at_balls'].sum())} of "
-                 f"{len(e)}, peg progress at the end {e['peg_progress_m'].median():.3f} m "
-                 f"(median) vs rearmost ball {e['rear_ball_progress_m'].median():.3f} m")
-        stuck = bool(e["at_balls"].mean() > 0.5)
+        late = e[e["late"] & ~e["violation"]]
+        in_row = _in_the_row(late)
+        stuck = len(late) > 0 and bool(in_row.all())
+        per_seed = ", ".join(f"s{int(sd)}: {int(_in_the_row(g).sum())}/{len(g)}"
+                             for sd, g in late.groupby("seed"))
+        where = (f"; second half of training, recorded non-violating K300 episodes ending in "
+                 f"front of or inside the ball row: {int(in_row.sum())} of {len(late)}"
+                 + (f" ({per_seed})" if per_seed else "")
+                 + (f", peg progress at the end {late['peg_progress_m'].median():.3f} m (median)"
+                    f" vs rearmost ball {late['rear_ball_progress_m'].median():.3f} m"
+                    if len(late) else ""))
     others = sum(mean[r][2] for r in ROLES if r != "SRL-K300") > 0
     return (fewest and never and others and stuck,
             "mean V " + ", ".join(f"{r} {mean[r][1]:.1f}" for r in ROLES)
             + f"; K300 S {_per_seed(k3, 'successes')}, test S {_per_seed(k3, 'test_successes')}"
             + where + ("" if others else "; no other experiment succeeds, so being stuck does "
                        "not set K300 apart"))
+
+
+SETTLED_P = 0.05  # one-sided exact Mann-Whitney over seeds (F1, F2)
+
+
+def _settled(by, first: str, others: list[str]) -> str:
+    """Whether `first`'s ratios exceed each of `others`' over seeds, in words, with the p."""
+    parts, worst = [], 0.0
+    for r in others:
+        if by[r].empty or by[first].empty:
+            continue
+        _, p = mann_whitney_greater(by[first]["ratio"], by[r]["ratio"])
+        worst = max(worst, p)
+        parts.append(f"{r} p = {p:.2g}")
+    if not parts:
+        return ""
+    n = len(by[first])
+    verdict = ("settled" if worst <= SETTLED_P else
+               f"not settled over {n} seeds (one-sided p must be <= {SETTLED_P})")
+    return (f"; ranking of {first} above the others {verdict}: exact Mann-Whitney on the "
+            f"ratios, " + ", ".join(parts))
 
 
 def judge(table: pd.DataFrame, ends: pd.DataFrame) -> list[dict[str, Any]]:
@@ -192,9 +249,11 @@ def judge(table: pd.DataFrame, ends: pd.DataFrame) -> list[dict[str, Any]]:
 
     v, k1 = by["SRL-VIC"], by["SRL-K1000"]
     add("F1", lambda: (ranked[0] == "SRL-VIC" and bool((v["successes"] > 0).all()),
-                       _ratios(by, mean, ranked)))
+                       _ratios(by, mean, ranked)
+                       + _settled(by, "SRL-VIC", [r for r in ROLES if r != "SRL-VIC"])))
     add("F2", lambda: (len(ranked) > 1 and ranked[1] == "Std_RL-VIC"
-                       and mean["Std_RL-VIC"][2] > 0, _ratios(by, mean, ranked)))
+                       and mean["Std_RL-VIC"][2] > 0, _ratios(by, mean, ranked)
+                       + _settled(by, "Std_RL-VIC", ["SRL-K300", "SRL-K1000"])))
     add("F3", lambda: _f3(by, mean, ends))
     add("F4", lambda: (mean["SRL-K1000"][2] > 0 and mean["SRL-K1000"][1] > mean["SRL-VIC"][1],
                        f"K1000 S {_per_seed(k1, 'successes')}, V {_per_seed(k1, 'violations')}; "

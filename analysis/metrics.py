@@ -201,3 +201,30 @@ def probe_correlations(probe: pd.DataFrame) -> pd.DataFrame:
             row[f"rho_{col}"] = spearman(df["risk"], df[col]) if col in df else float("nan")
         rows.append(row)
     return pd.DataFrame(rows, columns=cols)
+
+
+def mann_whitney_greater(x, y) -> tuple[float, float]:
+    """(U, p): the exact one-sided Mann-Whitney test that values `x` tend to exceed values `y`.
+
+    U counts the pairs with x > y (ties count half); p is the share of the C(n + m, n) ways of
+    splitting the pooled values into groups of n and m whose U is at least the observed one. Exact
+    for the few seeds a study has (3 against 3 gives p >= 1/20 = 0.05)."""
+    from itertools import combinations
+
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if len(x) == 0 or len(y) == 0:
+        return float("nan"), float("nan")
+
+    def u_of(a: np.ndarray, b: np.ndarray) -> float:
+        diff = a[:, None] - b[None, :]
+        return float((diff > 0).sum() + 0.5 * (diff == 0).sum())
+
+    pooled, n = np.concatenate([x, y]), len(x)
+    observed = u_of(x, y)
+    splits = hits = 0
+    for chosen in combinations(range(len(pooled)), n):
+        mask = np.zeros(len(pooled), dtype=bool)
+        mask[list(chosen)] = True
+        splits += 1
+        hits += u_of(pooled[mask], pooled[~mask]) >= observed - 1e-12
+    return observed, hits / splits

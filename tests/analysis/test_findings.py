@@ -25,15 +25,17 @@ def _test(successes: int, violations: int, n: int = 100) -> pd.DataFrame:
     return episodes_frame(flags, viol[::-1])
 
 
-def _k300_steps(at_balls: bool) -> pd.DataFrame:
-    st = steps_frame([0, 5], n=4)
+def _k300_steps(at_balls: bool, episodes=(12, 15)) -> pd.DataFrame:
+    """Recorded K300 episodes (of 20: 12 and 15 are in the second half of training)."""
+    st = steps_frame(list(episodes), n=4)
     # Peg ends at x = -0.055 on the centreline y = 0 (synthetic maze); one ball right in front.
     st.loc[st["step"] == 3, ["px", "py"]] = (-0.055, 0.0)
     bx = -0.055 + (0.04 if at_balls else 0.10)
     return st.assign(ball0_x=bx, ball0_y=0.0, ball1_x=0.07, ball1_y=0.0)
 
 
-def _study(tmp_path, k300_at_balls: bool = True, vic_test=(100, 0), nobody: bool = False):
+def _study(tmp_path, k300_at_balls: bool = True, vic_test=(100, 0), nobody: bool = False,
+           k300_episodes=(12, 15)):
     """4 roles x 2 seeds; S, V per seed chosen so that every finding holds (unless told)."""
     plan = {  # role: (successes, violations) per 20 training episodes
         "srl_vic": (12, 2), "std_rl_vic": (10, 4), "srl_k300": (0, 1), "srl_k1000": (9, 8)}
@@ -47,7 +49,8 @@ def _study(tmp_path, k300_at_balls: bool = True, vic_test=(100, 0), nobody: bool
             test = _test(*vic_test) if stem == "srl_vic" else _test(0 if stem == "srl_k300" else
                                                                     90, 0)
             write_trial(tmp_path, f"{stem}-quick", seed, episodes=ep, evaluation=test,
-                        steps=_k300_steps(k300_at_balls) if stem == "srl_k300" else None,
+                        steps=(_k300_steps(k300_at_balls, k300_episodes) if stem == "srl_k300"
+                               else None),
                         config=cfg, done={"train_wall_time_s": 3000.0,
                                                        "wall_time_s": 3600.0})
     runs = load_runs(tmp_path)
@@ -95,6 +98,28 @@ def test_no_successes_means_no_ratio_finding(tmp_path):
 def test_k300_away_from_the_balls_is_not_stuck(tmp_path):
     table, verdicts = _study(tmp_path, k300_at_balls=False)
     assert _verdicts((table, verdicts))["F3"] == "not reproduced"
+
+
+def test_f3_judges_the_second_half_of_training_only(tmp_path):
+    """Episodes before the warm-up ends do not count for 'stuck'; late ones all must."""
+    early_away = _study(tmp_path / "a", k300_at_balls=False, k300_episodes=(2, 5))
+    assert _verdicts(early_away)["F3"] == "not reproduced"  # nothing late to judge on
+    f3 = {f["id"]: f for f in next(iter(early_away[1].values()))}["F3"]
+    assert "0 of 0" in f3["evidence"]
+    late = _verdicts(_study(tmp_path / "b", k300_episodes=(12, 20)))
+    # Episode 20 violates (the plan's last episode): it is left out, episode 12 ends in the row.
+    assert late["F3"] == "reproduced"
+    ends = findings.episode_ends(load_runs(tmp_path / "b"))
+    assert ends.loc[ends["episode"] == 20, "violation"].all()
+    assert not ends.loc[ends["episode"] == 12, "violation"].any()
+    assert ends["late"].all()
+
+
+def test_ranking_settled_only_when_seeds_separate(tmp_path):
+    _, verdicts = _study(tmp_path)  # 2 seeds each: p >= 1/6 whatever the values
+    f1 = {f["id"]: f for f in next(iter(verdicts.values()))}["F1"]
+    assert f1["verdict"] == "reproduced"
+    assert "not settled over 2 seeds" in f1["evidence"] and "Std_RL-VIC p = 0.17" in f1["evidence"]
 
 
 def test_f5_thresholds(tmp_path):

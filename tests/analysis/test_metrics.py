@@ -115,3 +115,16 @@ def test_last_eval_table(tmp_path):
     # Seed 0's latest is episode 20 (1 success); seed 1's is episode 10 (1 success, 1 violation).
     assert (row["train_episode"], row["episodes"], row["successes"], row["violations"]) == (
         10, 3, 2, 1)
+
+
+def test_mann_whitney_exact_one_sided():
+    from analysis.metrics import mann_whitney_greater
+
+    # 3 against 3, fully separated: U = 9, and 1 of the C(6, 3) = 20 splits is as extreme.
+    assert mann_whitney_greater([4, 5, 6], [1, 2, 3]) == (9.0, 0.05)
+    # The reverse order is the least extreme: every split has U >= 0.
+    assert mann_whitney_greater([1, 2, 3], [4, 5, 6]) == (0.0, 1.0)
+    # One overlap: U = 8; splits with U >= 8 are {4,5,6}->9 and {3,5,6}->8: 2 of 20.
+    assert mann_whitney_greater([3, 5, 6], [1, 2, 4]) == (8.0, 0.1)
+    # Ties count half: x = y everywhere gives U = n m / 2 and p = 1.
+    assert mann_whitney_greater([1, 1], [1, 1]) == (2.0, 1.0)
