@@ -148,23 +148,34 @@ def _smooth(values: pd.Series, metric: str, window: int) -> pd.Series:
     return values.rolling(window, min_periods=1).mean()
 
 
+def x_column(curves: pd.DataFrame) -> str:
+    """'env_step' for curves over environment steps, else 'episode'."""
+    return "env_step" if "env_step" in curves.columns and "episode" not in curves.columns \
+        else "episode"
+
+
+X_LABELS = {"episode": "training episode", "env_step": "environment steps (training)"}
+
+
 def _draw_curve(ax: plt.Axes, metric: str, df: pd.DataFrame, seeds: pd.DataFrame | None,
                 look: Style, label: str, smooth: int) -> None:
-    """One label's curve: the mean, and either each seed's line (n <= SMALL_N) or the SE band."""
-    df = df.sort_values("episode")
+    """One label's curve: the mean, and either each seed's line (n <= SMALL_N) or the SE band;
+    over training episodes or environment steps, whichever axis `df` has (`x_column`)."""
+    x = x_column(df)
+    df = df.sort_values(x)
     n = int(df["n_seeds"].max()) if len(df) else 0
     own = None if seeds is None or metric not in seeds else seeds[seeds["label"] == label]
     if own is not None and 1 < n <= SMALL_N:
-        for _, e in own.sort_values("episode").groupby("seed"):
-            ax.plot(e["episode"], _smooth(e[metric], metric, smooth), color=look.colour,
+        for _, e in own.sort_values(x).groupby("seed"):
+            ax.plot(e[x], _smooth(e[metric], metric, smooth), color=look.colour,
                     ls=look.linestyle, lw=0.6, alpha=0.45)
     elif n > SMALL_N:
         lo, hi = df["mean"] - df["se"], df["mean"] + df["se"]
         if metric == "ratio":  # the ratio is > 0; keep the band on the log axis
             lo = lo.clip(lower=float(df["mean"].min()) / 2)
-        ax.fill_between(df["episode"], _smooth(lo, metric, smooth), _smooth(hi, metric, smooth),
+        ax.fill_between(df[x], _smooth(lo, metric, smooth), _smooth(hi, metric, smooth),
                         color=look.colour, alpha=0.2, lw=0)
-    ax.plot(df["episode"], _smooth(df["mean"], metric, smooth), color=look.colour,
+    ax.plot(df[x], _smooth(df["mean"], metric, smooth), color=look.colour,
             ls=look.linestyle, lw=1.5, label=f"{label} (n={n})")
 
 
@@ -198,7 +209,7 @@ def learning_curves_figure(curves: pd.DataFrame, looks: dict[str, Style],
             smoothed = f", {reward_smooth}-episode mean" if reward_smooth > 1 else ""
             title = f"{title}, task.reward={variant}\n({reward_desc}{smoothed})"
         ax.set_title(title, fontsize=9)
-        ax.set_xlabel("training episode")
+        ax.set_xlabel(X_LABELS[x_column(curves)])
         ax.set_ylabel(CURVE_YLABELS[metric])
         ax.xaxis.set_major_locator(MaxNLocator(integer=True, steps=[1, 2, 5, 10]))
         if metric in COUNT_METRICS:  # from 0, at least to 1: no fractional ticks when all 0

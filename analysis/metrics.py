@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 CURVE_METRICS = ["ratio", "reward", "cum_successes", "cum_violations"]
+STEP_GRID_POINTS = 200  # points of the environment-step axis of a curve
 _TRIAL = ["label", "seed"]
 
 
@@ -33,6 +34,7 @@ def cumulative(episodes: pd.DataFrame) -> pd.DataFrame:
     df["cum_successes"] = grouped["success"].cumsum().astype(float)
     df["cum_violations"] = grouped["violation"].cumsum().astype(float)
     df["ratio"] = (df["cum_successes"] + 1.0) / (df["cum_violations"] + 1.0)
+    df["env_step"] = grouped["steps"].cumsum().astype(float)  # at the end of the episode
     return df
 
 
@@ -93,15 +95,54 @@ def mean_se(df: pd.DataFrame, value: str, ddof: int = 0) -> pd.DataFrame:
     return out.drop(columns="std")
 
 
+def mean_se_over_steps(df: pd.DataFrame, value: str, ddof: int = 0,
+                       points: int = STEP_GRID_POINTS) -> pd.DataFrame:
+    """Per label on a grid of environment steps: `env_step`, `mean`, `se`, `n_seeds`.
+
+    Each seed's value at step g is its value after the last episode that ended by g (a step
+    function). The grid spans the steps every seed covers, from the latest first-episode end to
+    the earliest last-episode end, so the mean never changes its seeds along the line; under a
+    step budget that is the whole budget, whatever the number of episodes per seed."""
+    rows = []
+    for label, lab in df.groupby("label", sort=True):
+        by_seed = lab.groupby("seed")["env_step"]
+        lo, hi = float(by_seed.min().max()), float(by_seed.max().min())
+        grid = np.unique(np.round(np.linspace(lo, hi, points)))
+        values = []
+        for _, seed in lab.sort_values("env_step").groupby("seed"):
+            steps = seed["env_step"].to_numpy()
+            idx = np.searchsorted(steps, grid, side="right") - 1
+            v = seed[value].to_numpy(dtype=float)[np.clip(idx, 0, None)]
+            values.append(np.where((idx >= 0) & (grid <= steps[-1]), v, np.nan))
+        stack = np.vstack(values)
+        n = (~np.isnan(stack)).sum(axis=0)
+        safe = np.where(n > 0, 1.0, np.nan)  # columns without any seed stay NaN, quietly
+        mean = np.nansum(stack, axis=0) / np.maximum(n, 1) * safe
+        dev = np.nansum((stack - mean) ** 2, axis=0)
+        std = np.sqrt(dev / np.maximum(n - ddof, 1))
+        se = np.where(n > 1, std / np.sqrt(np.maximum(n, 1)), 0.0)
+        rows.append(pd.DataFrame({"label": label, "env_step": grid, "mean": mean, "se": se,
+                                  "n_seeds": n}))
+    out = pd.concat(rows, ignore_index=True)
+    return out[out["n_seeds"] > 0].reset_index(drop=True)
+
+
 def learning_curves(episodes: pd.DataFrame, window: int = 1, reward_quirk: bool = False,
-                    ddof: int = 0) -> pd.DataFrame:
-    """Long frame label, episode, metric, mean, se, n_seeds for `CURVE_METRICS` (S28, Fig. 7)."""
+                    ddof: int = 0, x: str = "episode") -> pd.DataFrame:
+    """Long frame label, `x`, metric, mean, se, n_seeds for `CURVE_METRICS` (S28, Fig. 7).
+
+    x = 'episode': per training episode over the episodes every seed has (Recovery RL's way);
+    'env_step': on a grid of environment steps, every seed to its own end (`mean_se_over_steps`),
+    the fair axis under a step budget, where seeds run different numbers of episodes."""
+    if x not in ("episode", "env_step"):
+        raise ValueError(f"x must be 'episode' or 'env_step', got {x!r}")
     if episodes.empty:
-        return pd.DataFrame(columns=["label", "episode", "metric", "mean", "se", "n_seeds"])
+        return pd.DataFrame(columns=["label", x, "metric", "mean", "se", "n_seeds"])
     df = reward_per_episode(episodes, window=window, reward_quirk=reward_quirk)
     frames = []
     for metric in CURVE_METRICS:
-        stats = mean_se(df, metric, ddof=ddof)
+        stats = mean_se(df, metric, ddof=ddof) if x == "episode" else mean_se_over_steps(
+            df, metric, ddof=ddof)
         stats.insert(2, "metric", metric)
         frames.append(stats)
     return pd.concat(frames, ignore_index=True)

@@ -146,8 +146,10 @@ def _curves_section(runs: Runs, out: Path, looks: dict[str, figures.Style], rewa
     md = ["## Learning curves (S28, Fig. 7)\n"]
     if runs.episodes.empty:
         return md + ["_no episodes.csv records_\n"]
+    # D-FIG-7: over environment steps, every seed to its own end (a step budget gives seeds
+    # different numbers of episodes).
     curves = metrics.learning_curves(runs.episodes, window=reward_window,
-                                     reward_quirk=reward_quirk)
+                                     reward_quirk=reward_quirk, x="env_step")
     reward_of = {label: _distinct(df["reward"]) for label, df in runs.configs.groupby("label")}
     seeds = metrics.reward_per_episode(runs.episodes, window=reward_window,
                                        reward_quirk=reward_quirk)
@@ -157,13 +159,15 @@ def _curves_section(runs: Runs, out: Path, looks: dict[str, figures.Style], rewa
     md.append(f"![learning curves]({MAIN_FIGURE})\n\nColour = experiment, line style = group; "
               "the ratio is on a log axis; each reward variant (task.reward) has its own panel; "
               f"with {figures.SMALL_N} seeds or fewer each seed's line is drawn thin under the "
-              "mean, with more an SE band.\n")
-    last = curves.sort_values("episode").groupby(["label", "metric"]).tail(1)
-    final = last.pivot(index="label", columns="metric", values="mean").reset_index()
-    final.insert(1, "episodes", last.groupby("label")["episode"].max().to_numpy())
-    md.append("\nAt the last common episode (mean over seeds):\n\n")
-    md.append(markdown_table(final[["label", "episodes"] + [
-        m for m in metrics.CURVE_METRICS if m in final]]))
+              "mean, with more an SE band; the x axis is environment steps (D-FIG-7).\n")
+    ends = metrics.cumulative(runs.episodes).sort_values("env_step").groupby(
+        ["label", "seed"]).tail(1)
+    final = ends.groupby("label")[[m for m in metrics.CURVE_METRICS if m != "reward"]].mean()
+    final.insert(0, "seeds", ends.groupby("label")["seed"].nunique())
+    final.insert(1, "episodes", (ends.groupby("label")["episode"].max() + 1).astype(int))
+    final.insert(2, "env_steps", ends.groupby("label")["env_step"].mean())
+    md.append("\nAt each seed's end (mean over seeds; episodes = the longest seed's count):\n\n")
+    md.append(markdown_table(final.reset_index()))
     return md
 
 

@@ -128,3 +128,25 @@ def test_mann_whitney_exact_one_sided():
     assert mann_whitney_greater([3, 5, 6], [1, 2, 4]) == (8.0, 0.1)
     # Ties count half: x = y everywhere gives U = n m / 2 and p = 1.
     assert mann_whitney_greater([1, 1], [1, 1]) == (2.0, 1.0)
+
+
+def test_curves_over_environment_steps_span_what_every_seed_covers():
+    """Under a step budget seeds run different numbers of episodes: on the env-step axis the
+    mean spans the steps all seeds cover, whatever their episode counts."""
+    ep = pd.DataFrame({
+        "label": "x", "seed": [0, 0, 1, 1, 1, 1],
+        "episode": [0, 1, 0, 1, 2, 3], "steps": [100, 100, 50, 50, 50, 60],
+        "success": [0, 1, 1, 1, 0, 1], "violation": [0, 0, 0, 0, 1, 0],
+        "return": [0.0] * 6,
+    })
+    got = metrics.learning_curves(ep, x="env_step")
+    s = got[got["metric"] == "cum_successes"].set_index("env_step")
+    # From seed 0's first episode end (100) to seed 0's last (200); seed 1 runs 4 episodes there.
+    assert s.index.min() == 100 and s.index.max() == 200
+    assert (s["n_seeds"] == 2).all()
+    # At 100 steps: seed 0 has S = 0 (one episode ended), seed 1 S = 2 (two ended).
+    assert s.loc[100, "mean"] == 1.0
+    # At 199: seed 0 still S = 0, seed 1 S = 2 (episode 2 failed at 150); at 200: 1 and 2.
+    assert s.loc[199, "mean"] == 1.0 and s.loc[200, "mean"] == 1.5
+    with pytest.raises(ValueError, match="env_step"):
+        metrics.learning_curves(ep, x="steps")
