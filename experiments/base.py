@@ -255,6 +255,13 @@ def offline_config() -> ml_collections.ConfigDict:
     o.ball_starts = 0.0
     o.contact_starts = 0.0
     o.contact_forces = (5.0, 10.0, 15.0, 20.0)
+    # D-LEARN-5: whole episodes of the scripted centreline follower added to the dataset, from the
+    # task's start, stiffness entries at demo_stiffness (normalised; 1 = k_max) and a move size
+    # uniform in demo_dp (m) per episode: the pushes that move the ball row (tasks/
+    # demonstrations.py). 0 = none (S21, the paper).
+    o.demo_episodes = 0
+    o.demo_dp = (0.016, 0.02)
+    o.demo_stiffness = 1.0
     # S22: pre-training updates of Q_risk and the recovery policy at batch 256.
     o.pretrain_updates = 10_000
     # Where datasets are cached (keyed by the collection config's hash, reused across seeds and

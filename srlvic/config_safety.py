@@ -40,6 +40,14 @@ RULES = {
     "offline.ball_starts": _share,
     "offline.contact_starts": _share,
     "offline.contact_forces": _forces,
+    # D-LEARN-5: follower demonstrations
+    "offline.demo_episodes": lambda v: None if isinstance(v, int) and not isinstance(v, bool)
+    and v >= 0 else "must be an integer >= 0 (0 = no demonstrations)",
+    "offline.demo_dp": lambda v: None if isinstance(v, (tuple, list)) and len(v) == 2
+    and all(_number(x) and x > 0 for x in v) and v[0] <= v[1]
+    else "must be (low, high) move sizes in m, 0 < low <= high",
+    "offline.demo_stiffness": lambda v: None if _number(v) and -1 <= v <= 1
+    else "must be in [-1, 1] (normalised stiffness; 1 = k_max)",
 }
 
 
@@ -50,6 +58,10 @@ def cross_checks(flat: dict[str, Any], fail: Callable[[str, Any, str], None]) ->
              f"must be <= 1 - offline.ball_starts={ball!r} (shares of offline.transitions)")
     if _number(ball) and ball > 0 and flat.get("task.ball_count") == 0:
         fail("offline.ball_starts", ball, "must be 0 without balls (task.ball_count = 0)")
+    dp, dp_max = flat.get("offline.demo_dp"), flat.get("task.dp_max")
+    if (flat.get("offline.demo_episodes") and isinstance(dp, (tuple, list)) and dp
+            and _number(dp_max) and _number(dp[-1]) and dp[-1] > dp_max):
+        fail("offline.demo_dp", dp, f"must stay <= task.dp_max={dp_max!r} (one action's move)")
     forces, threshold = flat.get("offline.contact_forces"), flat.get("task.force_threshold")
     if (_number(contact) and contact > 0 and _forces(forces) is None and _number(threshold)
             and max(forces) >= threshold):

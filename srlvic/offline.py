@@ -33,6 +33,7 @@ from analysis import confighash
 from srlvic import records, rollout
 from srlvic.compiling import compile_done, compile_starts, risk_key
 from srlvic.obs import ObsScaler
+from tasks.demonstrations import demonstrations
 from tasks.generate_layout import FAMILY
 from tasks.reward import transition_reward
 from tasks.scripted_moves import collect, split_counts
@@ -47,6 +48,10 @@ FAMILY_COLLECTION_KEYS = ("family_layouts",)
 # Collection keys of the contact and ball starts (D-SAFE-4), in the hash only when either share is
 # > 0, so datasets collected before they existed keep their names.
 CONTACT_COLLECTION_KEYS = ("ball_starts", "contact_starts", "contact_forces")
+# Collection keys of the follower demonstrations (D-LEARN-5), in the hash only when
+# demo_episodes > 0; their transitions carry the point index num_points + 2.
+DEMO_COLLECTION_KEYS = ("demo_episodes", "demo_dp", "demo_stiffness")
+
 # Task keys that only shape the reward: the scripted data stores no reward, so the reward variants
 # (S7) share one dataset.
 TASK_KEYS_NOT_COLLECTED = ("reward", "c_pos", "c_progress", "r_col", "r_ent", "r_goal")
@@ -70,6 +75,8 @@ def collection_config(config) -> dict:
     o = config.offline
     if float(o.get("ball_starts", 0.0)) > 0 or float(o.get("contact_starts", 0.0)) > 0:
         keys += CONTACT_COLLECTION_KEYS
+    if int(o.get("demo_episodes", 0)) > 0:
+        keys += DEMO_COLLECTION_KEYS
     return {
         "task": {k: v for k, v in _plain(config.task).items() if k not in TASK_KEYS_NOT_COLLECTED},
         "controller": _plain(config.controller),
@@ -90,7 +97,11 @@ def family_layouts(config) -> list[str] | None:
 def _collect_on(config, make_env, rng, on_progress, counts=None, env_seed=None):
     env = make_env(config, int(config.offline.seed) if env_seed is None else env_seed)
     try:
-        return collect(env, config.offline, rng, on_progress, counts=counts)
+        data = collect(env, config.offline, rng, on_progress, counts=counts)
+        if int(config.offline.get("demo_episodes", 0)) > 0:  # D-LEARN-5, after the moves
+            demos = demonstrations(env, config.offline, rng, int(config.offline.num_points) + 2)
+            data = {k: np.concatenate([data[k], demos[k]]) for k in data}
+        return data
     finally:
         close = getattr(env, "close", None)
         if close is not None:
@@ -372,9 +383,15 @@ def offline_stage(
 def start_meta(data: Mapping[str, np.ndarray], num_points: int) -> dict:
     """Counts of the ball and contact starts (D-SAFE-4) and the contact starts' |F(s)| (N)."""
     ball, contact = data["point"] == num_points, data["point"] == num_points + 1
+    demo = data["point"] == num_points + 2
+    meta = {}
+    if demo.any():  # D-LEARN-5
+        episodes = int((data["mask"][demo] == 0).sum())
+        meta.update(demo_transitions=int(demo.sum()), demo_terminals=episodes,
+                    demo_violations=int(data["cost"][demo].sum()))
     if not ball.any() and not contact.any():
-        return {}
+        return meta
     f = np.hypot(data["obs"][contact, 0], data["obs"][contact, 1])
-    return {"ball_starts": int(ball.sum()), "contact_starts": int(contact.sum()),
+    return {**meta, "ball_starts": int(ball.sum()), "contact_starts": int(contact.sum()),
             "contact_start_force_min": float(f.min()) if f.size else None,
             "contact_start_force_median": float(np.median(f)) if f.size else None}

@@ -1,4 +1,5 @@
-"""The config rules of the safety-layer options (srlvic/config_safety.py, D-SAFE-1..4)."""
+"""The config rules of the safety-layer and offline-data options (srlvic/config_safety.py,
+D-SAFE-1..4, D-LEARN-5)."""
 
 import pytest
 
@@ -26,6 +27,9 @@ def test_every_rule_is_in_config_checks_and_names_a_real_field():
     ("agent__gate_candidates", 1), ("agent__gate_fallback_step", 1.5),
     ("offline__ball_starts", -0.1), ("offline__contact_starts", 2.0),
     ("offline__contact_forces", ()), ("offline__contact_forces", (5.0, -1.0)),
+    ("offline__demo_episodes", -1), ("offline__demo_episodes", 1.5),
+    ("offline__demo_dp", (0.02, 0.01)), ("offline__demo_dp", (0.02,)),
+    ("offline__demo_stiffness", 1.5),
 ])
 def test_bad_values(path, value):
     with pytest.raises(config_checks.ConfigError, match=path.split("__")[1]):
@@ -41,3 +45,10 @@ def test_cross_checks():
     _validate(offline__contact_forces=(5.0, 25.0))  # unused without contact starts
     with pytest.raises(config_checks.ConfigError, match="without balls"):
         _validate(offline__ball_starts=0.1, task__ball_count=0)
+
+
+def test_demo_moves_stay_inside_one_action():
+    _validate(offline__demo_episodes=2, offline__demo_dp=(0.01, 0.03))  # dp_max = 3 cm
+    with pytest.raises(config_checks.ConfigError, match="task.dp_max"):
+        _validate(offline__demo_episodes=2, offline__demo_dp=(0.01, 0.04))
+    _validate(offline__demo_episodes=0, offline__demo_dp=(0.01, 0.04))  # unused: no complaint
