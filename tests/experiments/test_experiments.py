@@ -51,8 +51,43 @@ def _get(stem: str, variant: str | None):
 
 def test_experiment_files_are_the_expected_ones():
     files = {f[:-3] for f in os.listdir(os.path.join(ROOT, "experiments"))
-             if f.endswith(".py") and f not in ("__init__.py", "base.py", "variants.py")}
+             if f.endswith(".py")
+             and f not in ("__init__.py", "base.py", "variants.py", "from_record.py")}
     assert files == set(EXPERIMENTS)
+
+
+def _committed_records() -> list[str]:
+    found = []
+    for dirpath, _, files in os.walk(os.path.join(ROOT, "results")):
+        if "config.json" in files and "episodes.csv" in files:
+            found.append(os.path.relpath(dirpath, ROOT))
+    return sorted(found)
+
+
+@pytest.mark.parametrize("run", _committed_records())
+def test_from_record_rebuilds_every_committed_trial(run):
+    """experiments/from_record.py: the record's own values, the keys added since filled in as
+    the code behaved before them, and a config the launcher accepts."""
+    from experiments import from_record
+
+    with open(os.path.join(ROOT, run, "config.json")) as f:
+        recorded = config_checks._flatten(json.load(f)["config"])
+    config = from_record.get_config(os.path.join(ROOT, run))
+    flat = _flat(config)
+    assert set(_flat(base.get_config())) <= set(flat)  # nothing the code reads is missing
+    assert {k: flat[k] for k in recorded} == {k: tuple(v) if isinstance(v, list) else v
+                                              for k, v in recorded.items()}
+    for key, value in from_record.AS_BEFORE.items():
+        if key not in recorded:
+            assert flat[key] == value
+    config_checks.validate(config)
+
+
+def test_from_record_needs_a_run():
+    from experiments import from_record
+
+    with pytest.raises(ValueError, match="from_record.py:RUN"):
+        from_record.get_config(None)
 
 
 @pytest.mark.parametrize("stem", EXPERIMENTS)
