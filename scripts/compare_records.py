@@ -67,8 +67,25 @@ def first_difference(old: str, new: str) -> str:
     """Where two CSV texts (as `_csv` gives them) split: 'row 3 (episode=2), column
     recovery_steps: 3 vs 4; 114 of 114 rows differ' (rows counted after the header, from 1)."""
     a, b = (list(csv.reader(io.StringIO(t))) for t in (old, new))
-    if not a or not b or a[0] != b[0]:
+    if not a or not b:
         return f"the columns differ: {a[0] if a else []} vs {b[0] if b else []}"
+    note = ""
+    if a[0] != b[0]:  # records of two code versions: compare the columns both have
+        common = [c for c in a[0] if c in b[0]]
+        if not common:
+            return f"the columns differ: {a[0]} vs {b[0]}"
+        only = ([f"only in the first: {', '.join(c for c in a[0] if c not in b[0])}"]
+                if set(a[0]) - set(b[0]) else []) + (
+                [f"only in the second: {', '.join(c for c in b[0] if c not in a[0])}"]
+                if set(b[0]) - set(a[0]) else [])
+        note = f" (columns {'; '.join(only)}; the {len(common)} common ones compared)"
+        ia, ib = [a[0].index(c) for c in common], [b[0].index(c) for c in common]
+        a = [common] + [[r[j] if j < len(r) else "" for j in ia] for r in a[1:]]
+        b = [common] + [[r[j] if j < len(r) else "" for j in ib] for r in b[1:]]
+    return _rows_difference(a, b) + note
+
+
+def _rows_difference(a: list[list[str]], b: list[list[str]]) -> str:
     head, rows_a, rows_b = a[0], a[1:], b[1:]
     pairs = list(zip(rows_a, rows_b, strict=False))
     split = [i for i, (x, y) in enumerate(pairs) if x != y]
@@ -116,7 +133,9 @@ def compare(before: Path, after: Path) -> int:
             continue
         differ += 1
         if rel.suffix == ".csv":
-            print(f"DIFF {rel}: first difference at {first_difference(old, new)}")
+            where = first_difference(old, new)
+            print(f"DIFF {rel}: " + (f"first difference at {where}" if where.startswith("row")
+                                     else where))
             continue
         print(f"DIFF {rel}")
         for line in list(difflib.unified_diff(old.splitlines(), new.splitlines(), lineterm="",

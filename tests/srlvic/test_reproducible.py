@@ -148,7 +148,12 @@ def test_first_difference_names_row_and_column():
     assert first_difference(a, b) == "row 2 (episode=1), column return: 2.0 vs 2.25; 2 of 3 " \
                                      "rows differ"
     assert first_difference(a, a + "3,1,0\n").endswith("0 of 3 rows differ, 3 rows vs 4")
-    assert first_difference(a, "episode,steps\n").startswith("the columns differ")
+    assert first_difference(a, "time\n1\n").startswith("the columns differ")
+    # Records of two code versions: the columns both have are compared, the rest named.
+    newer = "episode,steps,return,layout\n0,3,1.5,x\n1,4,2.0,x\n2,7,2.5,x\n"
+    assert first_difference(a, newer) == (
+        "row 3 (episode=2), column steps: 5 vs 7; 1 of 3 rows differ (columns only in the "
+        "second: layout; the 3 common ones compared)")
     assert first_difference(io.StringIO(a).getvalue(), a) == "the first 3 rows agree; 0 of 3 " \
                                                             "rows differ"
 
