@@ -7,7 +7,8 @@ the scenario) and prints one row per trial: training episodes, the first success
 success rate over the last `last` training episodes, successes, violations, the recovery share
 of executed actions, the mean furthest progress over the last episodes, and the final test
 (deterministic; `test_stochastic_*` the sampled policies' test where a trial has one, D-LEARN-4).
-Then, per scenario and experiment, how many seeds reached 80 % success over the last episodes.
+Then, per scenario and experiment, how many seeds reached 80 per cent success over the last
+episodes.
 Nothing here imports training code.
 """
 

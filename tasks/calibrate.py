@@ -6,7 +6,7 @@
 
 1a. Offline violation rate: the S21 scripted collection (single random moves from the six offline
     points) with variable stiffness, and at constant K = 300 and K = 1000 (paper: 185 of 40,018 =
-    0.46 %), with a 95 % interval.
+    0.46 %), with a 95 per cent interval.
 1b. Wall push: peg touching the +x wall of the first section, one action commanding 3 cm into it
     at constant K (300, 1000): end-of-action contact force vs K * 0.03 (S6), raw peak; K = 1000
     must violate on the end-of-action sample, K = 300 must not.

@@ -256,3 +256,28 @@ def test_nothing_points_outside_the_repository():
     bad = [f"{p.relative_to(ROOT)}: {name}" for p in project_texts() if p != this
            for name in OUTSIDE if name in p.read_text(errors="replace")]
     assert bad == []
+
+
+def percent_conversions(paths: list[Path], root: Path = ROOT) -> list[str]:
+    """'path: text' for each %-conversion in the docstring of a module that runs absl's app:
+    absl formats that docstring as the --help text, so '80 % success' prints a file path."""
+    import re
+
+    found = []
+    for path in paths:
+        text = path.read_text()
+        if "app.run" not in text and "run_app" not in text:
+            continue
+        doc = ast.get_docstring(ast.parse(text), clean=False) or ""
+        found += [f"{path.relative_to(root)}: {m.group(0)!r}"
+                  for m in re.finditer(r"%[ #0+-]*[diouxXeEfFgGcrsa]", doc)]
+    return found
+
+
+def test_help_texts_have_no_percent_conversion():
+    assert percent_conversions(source_files(*SOURCE_DIRS)) == []
+
+
+def test_the_percent_check_can_fail(tmp_path):
+    (tmp_path / "cli.py").write_text('"""Reaches 80 % success."""\nfrom absl import app\napp.run\n')
+    assert percent_conversions([tmp_path / "cli.py"], tmp_path) == ["cli.py: '% s'"]
