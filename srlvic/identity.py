@@ -184,12 +184,13 @@ def prepare_trial(config: ml_collections.ConfigDict, path: str) -> None:
         records.write_json_atomic(record_path, run_record(config))
 
 
-def load_trial(run: str):
-    """(config, agents of the final checkpoint) of a finished trial directory."""
+def load_trial(run: str, finished: bool = True):
+    """(config, agents of the final checkpoint) of a finished trial directory; with
+    `finished=False` also of a running or stopped one (its newest checkpoint)."""
     from srlvic import checkpoints, train_state
 
     config = load_trial_config(run)
-    if not os.path.exists(os.path.join(run, DONE_FILE)):
+    if finished and not os.path.exists(os.path.join(run, DONE_FILE)):
         raise LaunchError(
             f"--run={run}: the trial has not finished (no {DONE_FILE}); relaunch it first"
         )

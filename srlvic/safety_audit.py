@@ -1,6 +1,7 @@
 """Safety-layer audit (D-SAFE-5): `python -m srlvic.safety_audit --run=TRIAL [--states=N]
 [--grid=G] [--forces=5,10,15,20] [--out=DIR] [--overwrite] [--gate_recheck=on|off]
-[--gate_fallback=least_risky|along_force]` on a finished Recovery RL trial.
+[--gate_fallback=least_risky|along_force]` on a Recovery RL trial with a checkpoint (finished, or
+stopped or still running: its newest checkpoint).
 
 States, each a full simulator state (tasks.snapshot):
 - `records`: N states of the trial's own training episodes in steps.csv (complete episodes only),
@@ -275,7 +276,8 @@ def _config_flat(config) -> dict[str, Any]:
 def audit_run(run: str, n_states: int, grid: int, forces: Sequence[float], out: str | None,
               overwrite: bool = False, gate: dict[str, Any] | None = None
               ) -> tuple[Path, dict[str, Any]]:
-    """Audits a finished trial and writes the outputs; returns (out dir, summary). `gate`
+    """Audits a trial with a checkpoint (finished, or stopped: its newest checkpoint) and writes
+    the outputs; returns (out dir, summary). `gate`
     overrides the trial's agent.gate_* keys for the audit's `gate` actions (what a re-check
     would have done with this trial's critic and recovery policy)."""
     from srlvic import train_state
@@ -285,7 +287,7 @@ def audit_run(run: str, n_states: int, grid: int, forces: Sequence[float], out: 
     out_dir = Path(out) if out else run_dir / safety.AUDIT_DIR
     check_writable_dir(str(out_dir), "--out")
     refuse_existing(str(out_dir / ROWS_CSV), overwrite)
-    config, agents = load_trial(run)
+    config, agents = load_trial(run, finished=False)
     with config.unlocked():
         config.agent.update(gate or {})
     if agents.safety_critic is None or agents.recovery_policy is None:

@@ -123,3 +123,16 @@ def test_audit_with_the_gate_rechecked(trial, tmp_path):
     f = json.loads((tmp_path / "a" / safety.SUMMARY_JSON).read_text())["flat"]
     assert f["gate_recheck"] is True and f["gate_fallback"] == "along_force"
     assert f["states_contact"] == 3 and not (trial / safety.AUDIT_DIR / "x").exists()
+
+
+def test_audit_of_a_stopped_trial_uses_its_newest_checkpoint(trial, tmp_path):
+    """A trial with a checkpoint but no DONE (stopped, or still running) can be audited."""
+    import shutil
+
+    stopped = tmp_path / "seed_0"
+    shutil.copytree(trial, stopped, ignore=shutil.ignore_patterns(safety.AUDIT_DIR))
+    (stopped / "DONE").unlink()
+    result = _tool("srlvic.safety_audit", f"--run={stopped}", "--states=2", "--grid=1",
+                   "--forces=10", f"--out={tmp_path / 'a'}")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert (tmp_path / "a" / safety.SUMMARY_JSON).exists()
