@@ -24,10 +24,18 @@ def _cmd(workdir: Path, *args: str, module: str = "srlvic.launch") -> list[str]:
     return [sys.executable, "-m", module, f"--workdir={workdir}", *extra, *args]
 
 
+def _default_signals() -> None:
+    """The launcher as started from a terminal: SIGINT and SIGTERM at their defaults. A test run
+    started in the background of a non-interactive shell inherits SIGINT ignored, and a process
+    started with SIGINT ignored keeps it so (srlvic.interrupt.install, as Python does)."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
+
+
 def _start(cmd: list[str], log: Path) -> subprocess.Popen:
     with open(log, "w") as err:  # a file, not a pipe: the launcher never blocks on it
         return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, cwd=ROOT,
-                                start_new_session=True)
+                                start_new_session=True, preexec_fn=_default_signals)
 
 
 def _children() -> dict[int, int]:
