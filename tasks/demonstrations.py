@@ -6,8 +6,8 @@ from the task's own start (entrance, start noise) with the stiffness entries at
 `offline.demo_dp` (m). They push the ball row round the maze the way the calibration measured
 (`tasks.ball_facts`: K = 1000, 2 cm reaches the goal in 65 actions at 19.9 N), so the offline data
 hold the pushes that move the row, which single random moves almost never show. Each transition
-is stored as a scripted move is (DATASET_FIELDS), with the point index `index`; the episode runs
-to its end (violation, goal, entrance) or the task's horizon. Under constant stiffness
+is recorded as a scripted move is (`scripted_moves.Recorder`), with the point index `index`; the
+episode runs to its end (violation, goal, entrance) or the task's horizon. Under constant stiffness
 (SRL-K300/K1000) the environment holds its own K, so the demonstrations are that experiment's.
 """
 
@@ -16,32 +16,22 @@ from __future__ import annotations
 import numpy as np
 
 from tasks.follow import follower_move
-from tasks.scripted_moves import DATASET_FIELDS
+from tasks.scripted_moves import Recorder
 
 LOOKAHEAD = 0.03  # m, as `tasks.follow`
 
 
 def demonstrations(env, offline_cfg, rng: np.random.Generator, index: int) -> dict[str, np.ndarray]:
     """The transitions of `offline_cfg.demo_episodes` follower episodes on `env`."""
-    out: dict[str, list] = {k: [] for k in DATASET_FIELDS}
+    rec = Recorder(env, rng, 0, None)
     lo, hi = (float(v) for v in offline_cfg.demo_dp)
     k = float(offline_cfg.demo_stiffness)
     dp_max = float(env.task.cfg.dp_max)
     for _ in range(int(offline_cfg.demo_episodes)):
         dp = float(rng.uniform(lo, hi))
-        obs = env.reset()
-        while True:
+        obs, ended = env.reset(), False
+        while not ended:
             move = follower_move(env.layout, env.task.position[:2], dp, LOOKAHEAD)
-            action = np.array([k, k, *np.clip(move / dp_max, -1.0, 1.0)])
-            next_obs, _, terminated, truncated, info = env.step(action)
-            out["obs"].append(obs)
-            out["action"].append(action)
-            out["cost"].append(float(bool(info["violation"])))
-            out["next_obs"].append(next_obs)
-            out["mask"].append(0.0 if terminated else 1.0)
-            obs = next_obs
-            if terminated or truncated:
-                break
-    data = {key: np.asarray(v, dtype=np.float32) for key, v in out.items()}
-    data["point"] = np.full(len(out["cost"]), index, dtype=np.int16)
-    return data
+            obs, ended = rec.step(obs, np.array([k, k, *np.clip(move / dp_max, -1.0, 1.0)]),
+                                  index)
+    return rec.data()

@@ -62,8 +62,9 @@ def start_counts(offline_cfg, total: int) -> tuple[int, int]:
     return ball, contact
 
 
-class _Recorder:
-    """The transitions of a collection, with the console progress of `collect`."""
+class Recorder:
+    """The transitions of a collection (DATASET_FIELDS plus the point index of each), with the
+    console progress of `collect`; `tasks.demonstrations` records through it too."""
 
     def __init__(self, env, rng, total: int, on_progress):
         self.env, self.rng, self.total, self.on_progress = env, rng, total, on_progress
@@ -71,22 +72,25 @@ class _Recorder:
         self.point: list[int] = []
         self.every = max(total // 50, 1)
 
+    def step(self, obs: np.ndarray, action: np.ndarray, index: int) -> tuple[np.ndarray, bool]:
+        """Executes `action` from `obs` and records it; -> (next_obs, the episode ended)."""
+        next_obs, _, terminated, truncated, info = self.env.step(action)
+        out = self.out
+        out["obs"].append(obs)
+        out["action"].append(action)
+        out["cost"].append(float(bool(info["violation"])))
+        out["next_obs"].append(next_obs)
+        out["mask"].append(0.0 if terminated else 1.0)
+        self.point.append(index)
+        if self.on_progress is not None and len(self.point) % self.every == 0:
+            self.on_progress(len(self.point), self.total)
+        return next_obs, terminated or truncated
+
     def moves(self, obs: np.ndarray, n: int, index: int) -> int:
         """Up to `n` random moves from `obs` (to the episode's end); returns how many."""
-        out = self.out
         for k in range(n):
-            action = random_move(self.rng)
-            next_obs, _, terminated, truncated, info = self.env.step(action)
-            out["obs"].append(obs)
-            out["action"].append(action)
-            out["cost"].append(float(bool(info["violation"])))
-            out["next_obs"].append(next_obs)
-            out["mask"].append(0.0 if terminated else 1.0)
-            self.point.append(index)
-            if self.on_progress is not None and len(self.point) % self.every == 0:
-                self.on_progress(len(self.point), self.total)
-            obs = next_obs
-            if terminated or truncated:
+            obs, ended = self.step(obs, random_move(self.rng), index)
+            if ended:
                 return k + 1
         return n
 
@@ -125,7 +129,7 @@ def collect(
         counts = split_counts(total - n_ball - n_contact, len(points))
     per_reset = int(offline_cfg.moves_per_reset)
     noise = float(offline_cfg.point_noise)
-    rec = _Recorder(env, rng, total, on_progress)
+    rec = Recorder(env, rng, total, on_progress)
     for i, count in enumerate(counts):
         done = 0
         while done < count:
@@ -142,7 +146,7 @@ def collect(
     return rec.data()
 
 
-def _contact_starts(rec: _Recorder, offline_cfg, n: int, index: int) -> None:
+def _contact_starts(rec: Recorder, offline_cfg, n: int, index: int) -> None:
     """`n` transitions whose moves start pressed into a contact site: a site drawn uniformly from
     `contact_sites` of the episode's layout, a start point uniformly along it (plus the point
     noise), a force uniformly from offline.contact_forces reached by `press`. A press that ends
