@@ -110,10 +110,10 @@ def mean_se_over_steps(df: pd.DataFrame, value: str, ddof: int = 0,
         grid = np.unique(np.round(np.linspace(lo, hi, points)))
         values = []
         for _, seed in lab.sort_values("env_step").groupby("seed"):
-            steps = seed["env_step"].to_numpy()
-            idx = np.searchsorted(steps, grid, side="right") - 1
-            v = seed[value].to_numpy(dtype=float)[np.clip(idx, 0, None)]
-            values.append(np.where((idx >= 0) & (grid <= steps[-1]), v, np.nan))
+            # The grid lies within every seed's steps, so each point has an episode that ended
+            # by it; a NaN value (a quirk-masked reward) leaves that seed out of the point.
+            idx = np.searchsorted(seed["env_step"].to_numpy(), grid, side="right") - 1
+            values.append(seed[value].to_numpy(dtype=float)[idx])
         stack = np.vstack(values)
         n = (~np.isnan(stack)).sum(axis=0)
         safe = np.where(n > 0, 1.0, np.nan)  # columns without any seed stay NaN, quietly
@@ -132,8 +132,8 @@ def learning_curves(episodes: pd.DataFrame, window: int = 1, reward_quirk: bool 
     """Long frame label, `x`, metric, mean, se, n_seeds for `CURVE_METRICS` (S28, Fig. 7).
 
     x = 'episode': per training episode over the episodes every seed has (Recovery RL's way);
-    'env_step': on a grid of environment steps, every seed to its own end (`mean_se_over_steps`),
-    the fair axis under a step budget, where seeds run different numbers of episodes."""
+    'env_step': on a grid of the environment steps every seed covers (`mean_se_over_steps`), the
+    fair axis under a step budget, where seeds run different numbers of episodes."""
     if x not in ("episode", "env_step"):
         raise ValueError(f"x must be 'episode' or 'env_step', got {x!r}")
     if episodes.empty:

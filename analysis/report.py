@@ -160,8 +160,7 @@ def _curves_section(runs: Runs, out: Path, looks: dict[str, figures.Style], rewa
               "the ratio is on a log axis; each reward variant (task.reward) has its own panel; "
               f"with {figures.SMALL_N} seeds or fewer each seed's line is drawn thin under the "
               "mean, with more an SE band; the x axis is environment steps (D-FIG-7).\n")
-    ends = metrics.cumulative(runs.episodes).sort_values("env_step").groupby(
-        ["label", "seed"]).tail(1)
+    ends = seeds.sort_values("env_step").groupby(["label", "seed"]).tail(1)
     final = ends.groupby("label")[[m for m in metrics.CURVE_METRICS if m != "reward"]].mean()
     final.insert(0, "seeds", ends.groupby("label")["seed"].nunique())
     final.insert(1, "episodes", (ends.groupby("label")["episode"].max() + 1).astype(int))
