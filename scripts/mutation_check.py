@@ -87,7 +87,7 @@ def check(mutation: Mutation) -> str:
             return "invalid: the guard tests fail without the mutation"
         target = tree / mutation.path
         text = target.read_text()
-        if text.count(mutation.old) < 1:
+        if mutation.old not in text:
             return f"invalid: the line to mutate is no longer in {mutation.path}"
         target.write_text(text.replace(mutation.old, mutation.new))
         return "survived" if _tests_pass(tree, mutation.tests) else "caught"

@@ -18,7 +18,7 @@ from srlvic import offline, train_state, trainer
 from srlvic.obs import ObsScaler
 from tasks import scripted_moves
 from tasks.env import MazeEnv
-from tests.srlvic.test_resume import Killed
+from tests.srlvic.test_resume import Killed, kill_after
 from tests.srlvic.test_trainer import smoke_config
 
 
@@ -114,13 +114,9 @@ def test_std_rl_vic_with_offline_task_data_runs_and_resumes_exactly(tmp_path):
     assert part["size"] == config.offline.transitions
     assert summary["updates"] > 0
 
-    def kill_after_5(counters):
-        if counters["episodes"] == 5:
-            raise Killed
-
     resumed = tmp_path / "resumed" / "seed_3"
     with pytest.raises(Killed):
-        trainer.run_trial(_lever_config(datasets), resumed, progress=kill_after_5)
+        trainer.run_trial(_lever_config(datasets), resumed, progress=kill_after(5))
     assert trainer.run_trial(_lever_config(datasets), resumed)["updates"] == summary["updates"]
     for name in ("episodes.csv", "evals.csv", "evaluation.csv", "steps.csv"):
         pd.testing.assert_frame_equal(

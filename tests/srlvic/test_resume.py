@@ -15,6 +15,16 @@ class Killed(Exception):
     pass
 
 
+def kill_after(n: int):
+    """A progress callback that stops the trial (raises Killed) once `n` episodes are done."""
+
+    def progress(counters):
+        if counters["episodes"] == n:
+            raise Killed
+
+    return progress
+
+
 def _records(trial):
     out = {}
     for name in FILES:
@@ -63,13 +73,9 @@ def test_same_seed_same_records_and_resume_equals_uninterrupted(tmp_path, uninte
 
     # Killed after the 3rd episode: the last checkpoint is after episode 2, so episode index 2
     # (already in episodes.csv) must be truncated and replayed.
-    def kill_after_3(counters):
-        if counters["episodes"] == 3:
-            raise Killed
-
     resumed = tmp_path / "resumed" / "seed_3"
     with pytest.raises(Killed):
-        trainer.run_trial(config(), resumed, progress=kill_after_3)
+        trainer.run_trial(config(), resumed, progress=kill_after(3))
     assert len(pd.read_csv(resumed / "episodes.csv")) == 3
     assert not (resumed / "DONE").exists()
     ckpt = train_state.load_checkpoint(resumed / train_state.CHECKPOINT)
@@ -97,13 +103,9 @@ def test_damaged_latest_checkpoint_resumes_from_previous(tmp_path, uninterrupted
     uninterrupted records."""
     datasets, full, summary_full = uninterrupted
 
-    def kill_after_5(counters):
-        if counters["episodes"] == 5:
-            raise Killed
-
     trial = tmp_path / "damaged" / "seed_3"
     with pytest.raises(Killed):
-        trainer.run_trial(_config(datasets), trial, progress=kill_after_5)
+        trainer.run_trial(_config(datasets), trial, progress=kill_after(5))
     latest = trial / train_state.CHECKPOINT
     assert train_state.load_checkpoint(latest)["counters"]["episode"] == 4
     assert train_state.load_checkpoint(latest.with_name("previous.pt"))["counters"]["episode"] == 2
