@@ -43,8 +43,10 @@ from analysis.trialtime import trial_time
 ID_COLUMNS = ["label", "experiment", "group", "seed"]
 EPISODE_COLUMNS = [
     "seed", "episode", "steps", "return", "success", "violation", "left_entrance",
-    "recovery_steps", "progress_m", "sim_time_s", "wall_time_s", "layout",
+    "recovery_steps", "progress_m", "sim_time_s", "wall_time_s", "layout", "start_m", "lead_in",
 ]
+# Columns added after the first records (empty in rows written before them): never required.
+LATER_COLUMNS = {"layout", "start_m", "lead_in"}
 STEP_COLUMNS = [
     "episode", "step", "px", "py", "pz", "fx", "fy", "fz", "tx", "ty", "tz",
     "kx_star", "ky_star", "dpx", "dpy", "risk", "recovery", "reward",
@@ -174,7 +176,7 @@ def _done_problem(trial: Trial, episodes: pd.DataFrame) -> str | None:
     try:
         have = (len(episodes), int(episodes["success"].fillna(0).sum()),
                 int(episodes["violation"].fillna(0).sum()))
-        complete = episodes[[c for c in EPISODE_COLUMNS if c in episodes and c != "layout"]
+        complete = episodes[[c for c in EPISODE_COLUMNS if c in episodes and c not in LATER_COLUMNS]
                             ].notna().all().all() and "episode" in episodes
     except KeyError:
         have, complete = (len(episodes), 0, 0), False

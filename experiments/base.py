@@ -83,6 +83,15 @@ def task_config() -> ml_collections.ConfigDict:
     # the ball row); 0 = the entrance (S5, the paper). Evaluations and the final test always start
     # at the entrance.
     t.train_start_s = 0.0
+    # D-START-2: demonstration starts for TRAINING episodes only: with probability
+    # demo_start_fraction a training episode starts where the scripted centreline follower
+    # (tasks.follow) gets in a lead-in of U{1..demo_start_actions} actions from the entrance, with
+    # the balls where it pushed them (stiffness entries demo_start_k, normalised, 1 = k_max; moves
+    # of demo_start_dp m). 0 = off (the paper). Evaluations and the final test never use it.
+    t.demo_start_fraction = 0.0
+    t.demo_start_actions = 60
+    t.demo_start_k = 1.0
+    t.demo_start_dp = 0.018
     # S5: goal tolerance around the exit point.
     t.goal_tolerance = 0.02
     # S5/S20: horizon in actions.

@@ -180,6 +180,10 @@ RULES: dict[str, Check] = {
     "task.start_offset": non_negative,
     "task.start_noise": non_negative,
     "task.train_start_s": non_negative,
+    "task.demo_start_fraction": closed_interval(0.0, 1.0),
+    "task.demo_start_actions": positive_int,
+    "task.demo_start_k": closed_interval(-1.0, 1.0),
+    "task.demo_start_dp": positive,
     "task.goal_tolerance": positive,
     "task.horizon": positive_int,
     "task.force_threshold": positive,
@@ -301,6 +305,9 @@ def _cross_checks(flat: dict[str, Any]) -> None:
             "task.constant_stiffness", k_const,
             f"must be 0 (variable) or in [{k_min:g}, {k_max:g}] (S25)",
         )
+    demo_dp, dp_max = flat.get("task.demo_start_dp"), flat.get("task.dp_max")
+    if demo_dp is not None and dp_max is not None and demo_dp > dp_max:
+        _fail("task.demo_start_dp", demo_dp, f"must be <= task.dp_max={dp_max!r} (D-START-2)")
     period, dt = flat.get("task.action_period"), flat.get("task.physics_timestep")
     if period is not None and dt is not None:
         ratio = period / dt

@@ -24,10 +24,12 @@ from typing import IO, Any
 from analysis.writable import disk_full_line, free_bytes, no_space
 
 # S37: column orders, exactly as the spec lists them, then `layout`: the name of the episode's maze
-# (gen:<n> under the gen:* family, which draws a new one every episode; D-GEN-4).
+# (gen:<n> under the gen:* family, which draws a new one every episode; D-GEN-4), `start_m`: the
+# progress of the episode's start (exploring starts, D-START-1) and `lead_in`: the scripted actions
+# before its first RL action (demonstration starts, D-START-2; 0 = a start at the entrance).
 EPISODE_COLUMNS: tuple[str, ...] = (
     "seed", "episode", "steps", "return", "success", "violation", "left_entrance",
-    "recovery_steps", "progress_m", "sim_time_s", "wall_time_s", "layout",
+    "recovery_steps", "progress_m", "sim_time_s", "wall_time_s", "layout", "start_m", "lead_in",
 )
 EVAL_COLUMNS: tuple[str, ...] = EPISODE_COLUMNS + ("train_episode",)
 EVALUATION_COLUMNS: tuple[str, ...] = EPISODE_COLUMNS
@@ -244,8 +246,9 @@ class TrialRecords:
         self.episodes = read_csv_rows(self.trial_dir / EPISODES_CSV)
         self.evals = read_csv_rows(self.trial_dir / EVALS_CSV)
         self.steps = read_csv_rows(self.trial_dir / STEPS_CSV)
-        for row in self.episodes + self.evals:  # written before the layout column: unknown
-            row.setdefault("layout", "")
+        for row in self.episodes + self.evals:  # written before these columns: unknown
+            for column in ("layout", "start_m", "lead_in"):
+                row.setdefault(column, "")
         return self
 
     def truncate(self, num_episodes: int) -> None:

@@ -85,6 +85,7 @@ def run_episode(
     obs_s = scaler(obs)
     ret, steps, recovery_steps = 0.0, 0, 0
     progress = float(env.layout.progress(obs[6:8]))
+    start_m = float(env.layout.progress(env.task.position[:2]))
     info: dict = {"success": False, "violation": False, "left_entrance": False, "sim_time_s": 0.0}
     step_rows: list[dict] = []
     while True:
@@ -113,6 +114,7 @@ def run_episode(
         "left_entrance": bool(info["left_entrance"]), "recovery_steps": recovery_steps,
         "progress_m": progress, "sim_time_s": float(info["sim_time_s"]),
         "wall_time_s": time.perf_counter() - t0, "layout": env.layout.name,
+        "start_m": start_m, "lead_in": int(env.lead_in),
     }
     return EpisodeResult(row, step_rows)
 

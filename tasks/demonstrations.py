@@ -15,10 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from tasks.follow import follower_move
+from tasks.follow import LOOKAHEAD, follower_move
 from tasks.scripted_moves import Recorder
-
-LOOKAHEAD = 0.03  # m, as `tasks.follow`
 
 
 def demonstrations(env, offline_cfg, rng: np.random.Generator, index: int) -> dict[str, np.ndarray]:

@@ -72,6 +72,8 @@ class MazeEnv:
         self._noise_sigma = np.array([n.sigma_force] * 6 + [n.sigma_position] * 3)
         self._steps = 0
         self._done = True
+        self.training = bool(training)
+        self.lead_in = 0  # D-START-2: scripted actions before this episode's first RL action
 
     def seed(self, seed: int) -> None:
         """Reseeds every RNG of the environment, as the constructor does: the next reset's start
@@ -113,14 +115,47 @@ class MazeEnv:
             if xy.shape != (2,) or not np.all(np.isfinite(xy)):
                 raise ValueError(f"start_xy must be a finite (2,) array, got {start_xy!r}")
             self.task.start_xy_override = xy
+        lead = self._draw_lead_in() if start_xy is None else 0
+        self.task.lead_in_start = lead > 0
         try:
             self._env.reset()
         finally:
             self.task.start_xy_override = None
+            self.task.lead_in_start = False
+        self.lead_in = lead and self._lead_in(lead)
         self._steps = 0
         self._done = False
         self._noise[:] = 0.0
         return self._obs()
+
+    def _draw_lead_in(self) -> int:
+        """D-START-2: the length of this training episode's scripted lead-in (0 = none), drawn
+        from the episode's seeded stream; nothing is drawn while task.demo_start_fraction is 0."""
+        cfg = self.task_cfg
+        if not self.training or cfg.demo_start_fraction <= 0:
+            return 0
+        rs = self._env.random_state
+        if rs.uniform() >= cfg.demo_start_fraction:
+            return 0
+        return int(rs.randint(1, int(cfg.demo_start_actions) + 1))
+
+    def _lead_in(self, actions: int) -> int:
+        """Runs `actions` moves of the centreline follower (tasks.follow) from the entrance, at the
+        normalised stiffness task.demo_start_k and moves of task.demo_start_dp: the episode then
+        starts where the follower got to, the balls where it pushed them. A lead-in that ends the
+        episode (violation, goal, entrance) is dropped for a plain start. Returns the actions run.
+        """
+        from tasks.follow import LOOKAHEAD, follower_move
+
+        cfg = self.task_cfg
+        k, dp = float(cfg.demo_start_k), float(cfg.demo_start_dp)
+        for _ in range(actions):
+            move = follower_move(self.layout, self.task.position[:2], dp, LOOKAHEAD)
+            self._env.step(np.array([k, k, *np.clip(move / cfg.dp_max, -1.0, 1.0)]))
+            if self.task.should_terminate_episode(None):
+                self._env.reset()
+                return 0
+        return actions
 
     def step(self, action):
         a = validate_action(action)

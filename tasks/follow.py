@@ -23,6 +23,8 @@ from absl import app, flags
 
 from tasks import cli
 
+LOOKAHEAD = 0.03  # m: the default centreline look-ahead of the follower's target
+
 
 def follower_move(layout, xy: np.ndarray, dp: float, lookahead: float) -> np.ndarray:
     """dP (m) of one scripted action: towards the centreline point `lookahead` ahead of the
@@ -39,7 +41,7 @@ def follower_move(layout, xy: np.ndarray, dp: float, lookahead: float) -> np.nda
 
 
 def follow(task_cfg, controller_cfg, *, k: float, dp: float, actions: int, gamma: float,
-           lookahead: float = 0.03, kx: float | None = None, ky: float | None = None,
+           lookahead: float = LOOKAHEAD, kx: float | None = None, ky: float | None = None,
            seed: int = 0, on_action=None) -> dict:
     """One scripted episode; see the module docstring. Returns a JSON-ready dict."""
     from tasks.env import MazeEnv
@@ -148,7 +150,7 @@ if __name__ == "__main__":
     flags.DEFINE_float("ky", None, "Ky (N/m) with --k=0.")
     flags.DEFINE_float("dp", 0.02, "Largest move per action (m).")
     flags.DEFINE_integer("actions", 500, "Most actions (the paper's horizon: 500).")
-    flags.DEFINE_float("lookahead", 0.03, "Centreline look-ahead of the target (m).")
+    flags.DEFINE_float("lookahead", LOOKAHEAD, "Centreline look-ahead of the target (m).")
     flags.DEFINE_bool("json", False, "Print one JSON object.")
     flags.DEFINE_bool("progress", True, "A progress bar on stderr.")
     cli.define_config_flag()

@@ -89,6 +89,7 @@ class MazeTask(composer.Task):
             task_cfg.physics_timestep,
         )
         self.start_xy_override = None
+        self.lead_in_start = False  # D-START-2: MazeEnv runs a lead-in from the entrance
         # Optional callable(task) after every physics step (calibration, tests); None in training.
         self.monitor = None
         # Cached per-action results (read by observables, reward, termination, MazeEnv info).
@@ -175,7 +176,7 @@ class MazeTask(composer.Task):
             return np.asarray(self.start_xy_override, dtype=float)[:2]
         lay = self.layout
         xy = lay.entrance + self.cfg.start_offset * lay.entrance_dir
-        if self.training and self.cfg.train_start_s > 0:
+        if self.training and self.cfg.train_start_s > 0 and not self.lead_in_start:
             xy = self._exploring_start(random_state, xy)
         return xy + random_state.uniform(-self.cfg.start_noise, self.cfg.start_noise, size=2)
 

@@ -41,7 +41,7 @@ def episodes_frame(success: list[int], violation: list[int], returns: list[float
         "progress_m": 0.1,
         "sim_time_s": 1.0,
         "wall_time_s": wall_step_s,  # each episode's own wall time (S27)
-        "layout": "shape_1",
+        "layout": "shape_1", "start_m": 0.02, "lead_in": 0,
     })[EPISODE_COLUMNS]
 
 

@@ -16,6 +16,7 @@ def _episode(i: int) -> dict:
         "seed": 0, "episode": i, "steps": 20, "return": -123.456789012345 + i, "success": False,
         "violation": i == 1, "left_entrance": False, "recovery_steps": 3, "progress_m": 0.1 / 3,
         "sim_time_s": 2.0, "wall_time_s": 0.5, "layout": "shape_1",
+        "start_m": 0.02, "lead_in": 0,
     }
 
 

@@ -311,3 +311,34 @@ def test_exploring_starts_only_in_training_and_never_on_the_balls(config):
     np.testing.assert_allclose([lay.progress(again.reset()[6:8]) for _ in range(12)], starts)
     test = MazeEnv(cfg.task, cfg.controller, 3)
     assert all(lay.progress(test.reset()[6:8]) < t.start_offset + 0.01 for _ in range(4))
+
+
+def test_demonstration_starts_push_the_row_in_training_only(config):
+    """D-START-2: with task.demo_start_fraction = 1 every training episode starts after a lead-in
+    of 1..demo_start_actions follower actions (the peg further along, the front ball pushed), with
+    the full horizon ahead, reproducibly per seed; an evaluation env starts at the entrance."""
+    cfg = copy.deepcopy(config)
+    cfg.task.demo_start_fraction = 1.0
+    cfg.task.demo_start_actions = 40
+    t = cfg.task
+
+    def starts(env, n=6):
+        out = []
+        for _ in range(n):
+            obs = env.reset()
+            lead = env.lead_in
+            _, _, _, _, info = env.step(np.zeros(4))
+            out.append((lead, env.layout.progress(obs[6:8]), info["balls_xy"][-1][0],
+                        info["steps"]))
+        return np.array(out)
+
+    train = starts(MazeEnv(t, cfg.controller, 5, training=True))
+    test = starts(MazeEnv(t, cfg.controller, 5))
+    lead, s, front_x, steps = train.T
+    assert ((lead >= 1) & (lead <= 40)).all() and len(set(lead)) > 2, lead
+    assert (steps == 1).all()  # the lead-in does not use up the horizon
+    assert (test[:, 0] == 0).all() and (test[:, 1] < t.start_offset + 0.01).all()
+    longest = int(np.argmax(lead))
+    assert s[longest] > test[:, 1].max() + 0.2, train  # the follower got the peg along the maze
+    assert front_x[longest] > test[:, 2].max() + 0.02, train  # and pushed the row ahead of it
+    np.testing.assert_allclose(starts(MazeEnv(t, cfg.controller, 5, training=True)), train)
