@@ -3,7 +3,10 @@
 Reads only the records under --runs (S37) and writes, under --out:
 - learning_curves.png (S28, Fig. 7), one per report and the report's main figure (a results
   folder's README embeds it): ratio on a log axis, the reward once per reward variant, one colour
-  per experiment and one line style per group (analysis.figures.styles);
+  per experiment and one line style per group (analysis.figures.styles), over environment steps;
+  learning_curves_episodes.png: the same over training episodes;
+- final_test.png: how each seed's final-test episodes ended, deterministic and stochastic
+  (analysis.final_test_figure, D-FIG-8);
 - probe_<label>_seed<n>.png (S30, Fig. 9) for each trial with a probe.csv;
 - traj_<label>.png and profile_<label>.png (S31, Fig. 6/10/11) from the lowest seed of each
   experiment that has steps.csv;
@@ -30,7 +33,7 @@ from typing import Any
 import pandas as pd
 from absl import app, flags
 
-from analysis import figures, findings, generalisation, metrics, safety
+from analysis import figures, final_test_figure, findings, generalisation, metrics, safety
 from analysis.clihelp import help_exits_zero
 from analysis.load import Runs, config_value, load_runs
 from analysis.profiles import profiles
@@ -40,6 +43,8 @@ FLAGS = flags.FLAGS
 # The report's main figure, at a fixed name so that a results folder's README can embed it
 # (`![learning curves](report/learning_curves.png)`).
 MAIN_FIGURE = "learning_curves.png"
+EPISODE_FIGURE = "learning_curves_episodes.png"  # the same curves over training episodes
+FINAL_TEST_FIGURE = "final_test.png"
 flags.DEFINE_string("runs", None, "Directory holding trial directories (searched recursively).")
 flags.DEFINE_string("out", None, "Output directory for the PNGs and report.md.")
 flags.DEFINE_bool("reward_quirk", False,
@@ -160,6 +165,13 @@ def _curves_section(runs: Runs, out: Path, looks: dict[str, figures.Style], rewa
               "the ratio is on a log axis; each reward variant (task.reward) has its own panel; "
               f"with {figures.SMALL_N} seeds or fewer each seed's line is drawn thin under the "
               "mean, with more an SE band; the x axis is environment steps (D-FIG-7).\n")
+    by_episode = metrics.learning_curves(runs.episodes, window=reward_window,
+                                         reward_quirk=reward_quirk, x="episode")
+    figures.learning_curves(by_episode, looks, out / EPISODE_FIGURE, reward_of=reward_of,
+                            reward_desc=reward_desc, seeds=seeds,
+                            reward_smooth=figures.REWARD_SMOOTH if reward_window <= 1 else 1)
+    md.append(f"\nThe same over training episodes (the mean over the episodes every seed has): "
+              f"[{EPISODE_FIGURE}]({EPISODE_FIGURE}).\n")
     ends = seeds.sort_values("env_step").groupby(["label", "seed"]).tail(1)
     final = ends.groupby("label")[[m for m in metrics.CURVE_METRICS if m != "reward"]].mean()
     final.insert(0, "seeds", ends.groupby("label")["seed"].nunique())
@@ -170,7 +182,7 @@ def _curves_section(runs: Runs, out: Path, looks: dict[str, figures.Style], rewa
     return md
 
 
-def _tables_section(runs: Runs) -> list[str]:
+def _tables_section(runs: Runs, out: Path) -> list[str]:
     md = []
     if not runs.evals.empty:
         md.append("\n### Latest periodic evaluation (evals.csv)\n\n")
@@ -179,6 +191,10 @@ def _tables_section(runs: Runs) -> list[str]:
     md.append("Totals over seeds; `*_per_seed` are means over seeds; recovery_use = recovery "
               "actions / all actions.\n\n")
     md.append(markdown_table(metrics.final_test_table(runs.evaluation)))
+    tests = {"evaluation": runs.evaluation, "evaluation_stochastic": runs.evaluation_stochastic}
+    if final_test_figure.write(tests, out / FINAL_TEST_FIGURE) is not None:
+        md.append(f"\n![final test]({FINAL_TEST_FIGURE})\n\nHow each seed's test episodes ended "
+                  "(a violating episode counts as a violation; D-FIG-8).\n")
     if not runs.evaluation_stochastic.empty:
         md.append("\n### Final test, stochastic policy (evaluation_stochastic.csv)\n\n")
         md.append("The sampled task and recovery policies that trained, from the same starts as "
@@ -308,7 +324,7 @@ def build_report(runs_dir: str | Path, out_dir: str | Path, reward_quirk: bool =
     md += _curves_section(runs, out, figures.styles(labels), reward_desc, reward_quirk,
                           reward_window)
     _say("tables and findings")
-    md += _tables_section(runs)
+    md += _tables_section(runs, out)
     md.extend(generalisation.report_section(runs_dir, out))  # when the runs hold such records
     md += _findings_section(runs)
     _say("probe figures")

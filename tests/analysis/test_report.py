@@ -36,8 +36,9 @@ def test_report_builds(tmp_path):
     evals = episodes_frame([1], [0]).assign(train_episode=[4])
     evals.to_csv(runs / "std_rl_vic-smoke" / "seed_0" / "evals.csv", index=False)
     report = build_report(runs, out, reward_quirk=True, reward_window=2)
-    for name in ["learning_curves.png", "probe_srl_vic-smoke_seed0.png",
-                 "traj_srl_vic-smoke.png", "profile_srl_vic-smoke.png"]:
+    for name in ["learning_curves.png", "learning_curves_episodes.png", "final_test.png",
+                 "probe_srl_vic-smoke_seed0.png", "traj_srl_vic-smoke.png",
+                 "profile_srl_vic-smoke.png"]:
         assert (out / name).stat().st_size > 1000, name
     text = report.read_text()
     assert "3 trials, 2 experiments" in text
@@ -45,6 +46,7 @@ def test_report_builds(tmp_path):
     for needle in ["srl_vic-smoke", "std_rl_vic-smoke", "Final test", "Trial time",
                    "Latest periodic evaluation",
                    "learning_curves.png", "traj_srl_vic-smoke.png", "Recovery RL quirk",
+                   "![final test](final_test.png)", "(learning_curves_episodes.png)",
                    "episodes 1, 2, 4"]:
         assert needle in text, needle
 
