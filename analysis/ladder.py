@@ -7,6 +7,8 @@ the scenario) and prints one row per trial: training episodes, the first success
 success rate over the last `last` training episodes, successes, violations, the recovery share
 of executed actions, the mean furthest progress over the last episodes, and the final test
 (deterministic; `test_stochastic_*` the sampled policies' test where a trial has one, D-LEARN-4).
+A trial with exploring or demonstration starts (D-START-1/2) also gets `entrance_*`: its training
+episodes that started at the entrance, their successes and late success rate.
 Then, per scenario and experiment, how many seeds reached 80 per cent success over the last
 episodes.
 Nothing here imports training code.
@@ -22,6 +24,7 @@ from absl import app, flags
 
 from analysis.clihelp import help_exits_zero
 from analysis.load import load_runs
+from analysis.metrics import from_entrance
 
 TARGET_RATE = 0.8
 
@@ -49,6 +52,12 @@ def ladder_table(episodes: pd.DataFrame, evaluation: pd.DataFrame, last: int = 5
                     "test_stochastic_successes": int(sto["success"].sum()) if len(sto) else None,
                     "test_stochastic_violations": int(sto["violation"].sum()) if len(sto)
                     else None}
+        entrance = ep[from_entrance(ep)]
+        starts = {} if len(entrance) == len(ep) else {  # exploring or demonstration starts
+            "entrance_episodes": len(entrance),
+            "entrance_successes": int(entrance["success"].sum()),
+            f"entrance_success_last{last}": float(entrance.tail(last)["success"].mean())
+            if len(entrance) else None}
         rows.append({
             "scenario": group, "experiment": exp, "seed": int(seed),
             "episodes": len(ep), "env_steps": int(ep["steps"].sum()),
@@ -61,9 +70,11 @@ def ladder_table(episodes: pd.DataFrame, evaluation: pd.DataFrame, last: int = 5
             "test_episodes": len(test),
             "test_successes": int(test["success"].sum()) if len(test) else None,
             "test_violations": int(test["violation"].sum()) if len(test) else None, **both,
+            **starts,
         })
     table = pd.DataFrame(rows)
-    for col in ("first_success", "test_successes", "test_violations",
+    for col in ("first_success", "test_successes", "test_violations", "entrance_successes",
+                "entrance_episodes",
                 "test_stochastic_successes", "test_stochastic_violations"):
         if col in table:
             table[col] = table[col].astype("Int64")

@@ -27,6 +27,20 @@ STEP_GRID_POINTS = 200  # points of the environment-step axis of a curve
 _TRIAL = ["label", "seed"]
 
 
+# D-START-2: an episode started "at the entrance" when no scripted lead-in ran and its start lies
+# within ENTRANCE_START_M of arc length of the maze's entrance (S5: start_offset 2 cm, noise
+# <= 5 mm per axis); records made before the start_m / lead_in columns count as such.
+ENTRANCE_START_M = 0.04
+
+
+def from_entrance(episodes: pd.DataFrame) -> pd.Series:
+    """Per episode row, whether it started at the entrance (see ENTRANCE_START_M)."""
+    lead = episodes["lead_in"] if "lead_in" in episodes else pd.Series(0, index=episodes.index)
+    start = episodes["start_m"] if "start_m" in episodes else pd.Series(0.0,
+                                                                          index=episodes.index)
+    return (lead.fillna(0) == 0) & (start.fillna(0.0) <= ENTRANCE_START_M)
+
+
 def cumulative(episodes: pd.DataFrame) -> pd.DataFrame:
     """Episodes with `cum_successes`, `cum_violations` and `ratio` = (S+1)/(V+1), per seed."""
     df = episodes.sort_values(_TRIAL + ["episode"], kind="stable").copy()

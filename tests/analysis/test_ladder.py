@@ -51,3 +51,19 @@ def test_cli_without_records_exits_2(tmp_path):
     out = subprocess.run([sys.executable, "-m", "analysis.ladder", f"--runs={tmp_path}"],
                          capture_output=True, text=True)
     assert out.returncode == 2 and out.stderr.startswith("error: ")
+
+
+def test_trials_with_other_starts_get_their_entrance_episodes_counted_apart(tmp_path):
+    """D-START-2: successes after a lead-in or from an exploring start are not entrance successes;
+    a trial whose episodes all start at the entrance gets no entrance_* columns."""
+    ep = episodes_frame(success=[1, 1, 0, 1, 1], violation=[0, 0, 1, 0, 0]).assign(
+        lead_in=[30, 0, 0, 0, 12], start_m=[0.4, 0.021, 0.02, 0.2, 0.3])
+    write_trial(tmp_path / "paper", "std_rl_vic-quick", 0, ep)
+    write_trial(tmp_path / "paper", "std_rl_vic-quick", 1, episodes_frame(
+        success=[0, 1], violation=[0, 0]))
+    runs = load_runs(tmp_path)
+    table = ladder_table(runs.episodes, runs.evaluation, last=4).set_index("seed")
+    assert table.loc[0, "successes"] == 4
+    assert (table.loc[0, "entrance_episodes"], table.loc[0, "entrance_successes"]) == (2, 1)
+    assert table.loc[0, "entrance_success_last4"] == 0.5
+    assert str(table.loc[1, "entrance_episodes"]) == "<NA>"
