@@ -13,11 +13,12 @@ A layout file `tasks/layouts/<name>.json` holds:
   `task.ball_start_s` applies. Generated layouts carry it (tasks/generate_layout.py, D-GEN-3).
 - `name` (the file's stem) and an optional `description`; no other key.
 
-`check_layout` is the schema: the keys above and no others, straights > 0 alternating with left /
-right turns, offline points, the ball start and the goal (the end of the centreline) inside the
-maze, and no self-intersection: the wall bands of two straights that share no turn never overlap.
-The config validation (srlvic/config_checks.py) runs it before any work, and `load_layout` runs it
-too.
+`check_layout` checks a layout: the JSON Schema `tasks/schemas/layout.schema.json` (the keys
+above and no others, their types, straights > 0, turns left / right; D-LAY-2), then in code
+straights alternating with turns, offline points, the ball start and the goal (the end of the
+centreline) inside the maze, and no self-intersection: the wall bands of two straights that share
+no turn never overlap. The config validation (srlvic/config_checks.py) runs it before any work, and
+`load_layout` runs it too.
 
 `Layout` turns that data plus the channel geometry (width, wall thickness, outer-corner chamfer, all
 from the task config) into box walls, and answers geometric questions: `progress(xy)` (arc length of
@@ -28,13 +29,13 @@ Everything is in the maze frame (metres), z up.
 from __future__ import annotations
 
 import json
-import math
 import pathlib
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from tasks import schemas
 from tasks.layout_geometry import closest_non_adjacent, inside_wall
 from tasks.layout_path import (  # noqa: F401 (the search path, re-exported)
     LAYOUT_DIR,
@@ -44,9 +45,6 @@ from tasks.layout_path import (  # noqa: F401 (the search path, re-exported)
     layout_file,
 )
 
-LAYOUT_KEYS = ("name", "description", "heading", "segments", "offline_points_s", "extra_walls",
-               "ball_start_s")
-REQUIRED_KEYS = ("name", "heading", "segments")
 # Spacing of the centreline samples that must lie in the free channel (m).
 _SAMPLE_STEP = 0.005
 
@@ -282,31 +280,16 @@ def read_layout_file(path: str | pathlib.Path) -> dict:
         raise LayoutError(f"layout file {path}: broken JSON ({msg}{where}); fix the file") from None
 
 
-def _finite(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _xy(v: Any) -> bool:
-    return isinstance(v, list) and len(v) == 2 and all(_finite(x) for x in v)
-
-
-def _segments_problem(segments: list) -> str | None:
-    """What is wrong with the segment list (S3 schema), or None."""
+def _order_problem(segments: list) -> str | None:
+    """Where straights and turns fail to alternate (a turn needs a straight on both sides: the
+    walls are mitred between two straights), or None."""
     for i, seg in enumerate(segments):
-        if not isinstance(seg, dict) or len(seg) != 1 or next(iter(seg)) not in (
-                "straight", "turn"):
-            return (f"segments[{i}]={seg!r} must be {{\"straight\": length_m}} or "
-                    f"{{\"turn\": \"left\" | \"right\"}}")
-        kind, value = next(iter(seg.items()))
-        if kind == "straight" and not (_finite(value) and value > 0):
-            return f"segments[{i}].straight={value!r} must be a length in m > 0"
-        if kind == "turn" and value not in ("left", "right"):
-            return f"segments[{i}].turn={value!r} must be 'left' or 'right'"
-        # A turn needs a straight on both sides (the walls are mitred between two straights).
         expected = "straight" if i % 2 == 0 else "turn"
-        if kind != expected:
+        if expected not in seg:
             return (f"segments[{i}] must be a {expected}: straights and turns alternate, "
                     "starting and ending with a straight")
+    if "turn" in segments[-1]:
+        return "the last segment must be a straight"
     return None
 
 
@@ -320,47 +303,22 @@ def check_layout(
     def bad(problem: str) -> None:
         raise LayoutError(f"{where}: {problem}; fix the file")
 
-    if not isinstance(spec, dict):
-        bad("must be a JSON object")
-    unknown = sorted(set(spec) - set(LAYOUT_KEYS))
-    if unknown:
-        bad(f"unknown key(s) {', '.join(map(repr, unknown))} (allowed: {', '.join(LAYOUT_KEYS)})")
-    missing = [k for k in REQUIRED_KEYS if k not in spec]
-    if missing:
-        bad(f"missing key(s) {', '.join(map(repr, missing))}")
-    if spec["name"] != name:
-        bad(f"name={spec['name']!r} must be the file's name {name!r}")
-    if not isinstance(spec.get("description", ""), str):
-        bad("description must be a string")
-    heading = spec["heading"]
-    if not _xy(heading) or math.hypot(*heading) == 0:
-        bad(f"heading={heading!r} must be a non-zero direction [x, y]")
-    segments = spec["segments"]
-    if not isinstance(segments, list) or not segments:
-        bad("segments must be a non-empty list of {\"straight\": m} and {\"turn\": ...} items")
-    problem = _segments_problem(segments)
+    problem = schemas.problem("layout", spec) or _order_problem(spec["segments"])
     if problem:
         bad(problem)
-    if "turn" in segments[-1]:
-        bad("the last segment must be a straight")
-    length = sum(float(seg["straight"]) for seg in segments if "straight" in seg)
-    points = spec.get("offline_points_s", [])
-    if not isinstance(points, list) or not all(_finite(s) for s in points):
-        bad("offline_points_s must be a list of arc lengths in m")
-    for s in points:
+    if spec["name"] != name:
+        bad(f"name={spec['name']!r} must be the file's name {name!r}")
+    length = sum(float(seg["straight"]) for seg in spec["segments"] if "straight" in seg)
+    for s in spec.get("offline_points_s", []):
         if not 0 < s < length:
             bad(f"offline point {s!r} lies outside the maze: arc lengths must be in "
                 f"(0, {length:.4g}) m")
-    walls = spec.get("extra_walls", [])
-    if not isinstance(walls, list):
-        bad("extra_walls must be a list of {\"from\": [x, y], \"to\": [x, y]}")
-    for i, w in enumerate(walls):
-        if not isinstance(w, dict) or set(w) != {"from", "to"} or not (
-                _xy(w["from"]) and _xy(w["to"])) or w["from"] == w["to"]:
+    for i, w in enumerate(spec.get("extra_walls", [])):
+        if w["from"] == w["to"]:
             bad(f"extra_walls[{i}]={w!r} must be {{\"from\": [x, y], \"to\": [x, y]}}, "
                 "two distinct points")
     ball = spec.get("ball_start_s")
-    if ball is not None and not (_finite(ball) and 0 < ball < length):
+    if ball is not None and not 0 < ball < length:
         bad(f"ball_start_s={ball!r} must be an arc length in (0, {length:.4g}) m")
     lay = Layout(spec, channel_width, wall_thickness, corner_chamfer)
     # Self-intersection: each straight's walls fill a band of half-width channel/2 + thickness
