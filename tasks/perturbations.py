@@ -10,29 +10,28 @@ A file `tasks/perturbations/<name>.json` declares, all keys optional:
 - `base_offset` ([dx, dy], m): the maze sits this far from where the robot believes it is (the
   observation stays in the believed frame, success and progress are judged in the real one);
 - `description`.
-`task.perturbation` names one ('none' = the training task). `load` validates the file and raises
-ValueError with one line; MazeTask applies it (`configure` before the build, `apply_model` after
-each compile, `sense` on each end-of-action sample).
+`task.perturbation` names one ('none' = the training task). `load` validates the file (the JSON
+Schema `tasks/schemas/perturbation.schema.json` states the keys, lengths and ranges; D-LAY-2) and
+raises ValueError with one line; MazeTask applies it (`configure` before the build, `apply_model`
+after each compile, `sense` on each end-of-action sample).
 """
 
 from __future__ import annotations
 
 import copy
 import json
-import math
 import pathlib
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from tasks import schemas
+
 PERTURBATION_DIR = pathlib.Path(__file__).parent / "perturbations"
 NONE = "none"
-PERTURBABLE_KEYS = ("peg_friction", "ball_mass", "ball_friction", "ball_radius", "impratio",
-                    "friction_cone", "noslip_iterations")
-_VECTORS = {"wall_solref": 2, "ball_solref": 2, "wall_solimp": 5, "ball_solimp": 5,
-            "ft_bias": 6, "ft_noise": 6, "base_offset": 2}
-KEYS = ("description", "task", "ft_delay_steps", *_VECTORS)
-MAX_DELAY = 5
+# The task keys a set may change: the schema's one list.
+PERTURBABLE_KEYS = tuple(
+    schemas.schema("perturbation")["properties"]["task"]["propertyNames"]["enum"])
 
 
 def available() -> list[str]:
@@ -88,11 +87,6 @@ class Perturbation:
         return wrench
 
 
-def _finite_list(v, n: int) -> bool:
-    return (isinstance(v, list) and len(v) == n and all(
-        isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v))
-
-
 def check(spec, name: str, task_keys) -> None:
     """The schema of a perturbation file; ValueError with one line for the first problem."""
     where = f"perturbation {name!r} (tasks/perturbations/{name}.json)"
@@ -100,31 +94,16 @@ def check(spec, name: str, task_keys) -> None:
     def bad(problem: str) -> None:
         raise ValueError(f"{where}: {problem}; fix the file")
 
-    if not isinstance(spec, dict):
-        bad("must be a JSON object")
-    unknown = sorted(set(spec) - set(KEYS))
-    if unknown:
-        bad(f"unknown key(s) {', '.join(map(repr, unknown))} (allowed: {', '.join(KEYS)})")
-    task = spec.get("task", {})
-    if not isinstance(task, dict):
-        bad("task must be a mapping of task-config keys")
-    for key in task:
-        if key not in PERTURBABLE_KEYS or key not in task_keys:
-            bad(f"task.{key} cannot be perturbed (allowed: {', '.join(PERTURBABLE_KEYS)})")
-    for key, n in _VECTORS.items():
-        if key in spec and not _finite_list(spec[key], n):
-            bad(f"{key}={spec[key]!r} must be a list of {n} finite numbers")
-    for key in ("wall_solref", "ball_solref"):
-        if key in spec and not spec[key][0] > 0:
-            bad(f"{key}[0]={spec[key][0]!r} (time constant) must be > 0")
+    problem = schemas.problem("perturbation", spec)
+    if problem:
+        bad(problem)
+    for key in spec.get("task", {}):
+        if key not in task_keys:
+            bad(f"task.{key} is not a key of this task config")
+    # The schema bounds dmin and dmax to (0, 1) each; their order is a relation between two items.
     for key in ("wall_solimp", "ball_solimp"):
-        if key in spec and not 0 < spec[key][0] <= spec[key][1] < 1:
+        if key in spec and not spec[key][0] <= spec[key][1]:
             bad(f"{key}={spec[key]!r}: need 0 < dmin <= dmax < 1")
-    if "ft_noise" in spec and min(spec["ft_noise"]) < 0:
-        bad("ft_noise must be standard deviations >= 0")
-    delay = spec.get("ft_delay_steps", 0)
-    if not (isinstance(delay, int) and not isinstance(delay, bool) and 0 <= delay <= MAX_DELAY):
-        bad(f"ft_delay_steps={delay!r} must be an integer in [0, {MAX_DELAY}]")
 
 
 def load(name: str, task_keys=()) -> Perturbation:
@@ -141,6 +120,7 @@ def load(name: str, task_keys=()) -> Perturbation:
     except (OSError, ValueError) as err:
         raise ValueError(f"perturbation file {path}: {err}; fix its JSON") from None
     check(spec, name, task_keys or PERTURBABLE_KEYS)
-    vec = {k: tuple(float(x) for x in spec[k]) for k in _VECTORS if k in spec}
+    # Every list in a valid file is a vector of numbers (the schema).
+    vec = {k: tuple(float(x) for x in v) for k, v in spec.items() if isinstance(v, list)}
     return Perturbation(name=name, task=dict(spec.get("task", {})),
                         ft_delay_steps=int(spec.get("ft_delay_steps", 0)), **vec)

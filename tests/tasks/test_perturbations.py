@@ -32,7 +32,7 @@ def test_deploy_set_loads_and_validates(config):
 
 @pytest.mark.parametrize("spec,words", [
     ({"wind": 1}, "unknown key(s) 'wind'"),
-    ({"task": {"horizon": 10}}, "task.horizon cannot be perturbed"),
+    ({"task": {"horizon": 10}}, "unknown key(s) 'task.horizon' (allowed: peg_friction"),
     ({"ft_bias": [1, 2]}, "ft_bias=[1, 2] must be a list of 6"),
     ({"wall_solref": [-0.01, 1.0]}, "time constant"),
     ({"ft_delay_steps": 9}, "ft_delay_steps=9"),
