@@ -1,11 +1,12 @@
 """Task scenarios as data: which layout and which obstacles a task uses (ladder rungs, S3, S4).
 
 A scenario file `tasks/scenarios/<name>.json` holds a `task` mapping of task-config keys
-(for example `layout` and `ball_count`). `task.scenario` names one; `apply_scenario` writes its
-values into a task config, except the keys given in `explicit` (set on the command line), which
-win. The launcher and the tools resolve the scenario once, before validation, so the resolved
-config (and with it `config.json` and the config hash) records both the name and its values.
-The same scenario applies identically to every experiment.
+(for example `layout` and `ball_count`), and optionally `name` and `description` (the JSON
+Schema `tasks/schemas/scenario.schema.json`, D-LAY-2). `task.scenario` names one;
+`apply_scenario` writes its values into a task config, except the keys given in `explicit` (set
+on the command line), which win. The launcher and the tools resolve the scenario once, before
+validation, so the resolved config (and with it `config.json` and the config hash) records both
+the name and its values. The same scenario applies identically to every experiment.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from __future__ import annotations
 import json
 import pathlib
 from collections.abc import Iterable
+
+from tasks import schemas
 
 SCENARIO_DIR = pathlib.Path(__file__).parent / "scenarios"
 
@@ -31,12 +34,12 @@ def load_scenario(name: str) -> dict:
         )
     try:
         spec = json.loads(path.read_text())
-        values = spec["task"]
-        if not isinstance(values, dict):
-            raise TypeError("'task' must be a mapping")
-    except (OSError, ValueError, KeyError, TypeError) as err:
+    except (OSError, ValueError) as err:
         raise ValueError(f"scenario file {path}: {err}; fix its JSON") from None
-    return values
+    problem = schemas.problem("scenario", spec)
+    if problem:
+        raise ValueError(f"scenario file {path}: {problem}; fix the file")
+    return spec["task"]
 
 
 def apply_scenario(task_cfg, explicit: Iterable[str] = ()) -> None:

@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from tasks import schemas
+from tasks import scenarios, schemas
 from tasks.layout_path import LAYOUT_DIR
 from tasks.perturbations import PERTURBATION_DIR
 from tasks.scenarios import SCENARIO_DIR
@@ -43,3 +43,11 @@ def test_every_schema_is_valid_and_every_data_file_passes(kind):
 def test_the_best_match_is_one_line(kind, spec, line):
     assert schemas.problem(kind, spec) == line
 
+
+def test_a_broken_scenario_file_is_one_line(tmp_path, monkeypatch):
+    monkeypatch.setattr(scenarios, "SCENARIO_DIR", tmp_path)
+    (tmp_path / "bad.json").write_text('{"name": "bad", "task": "shape_1"}')
+    with pytest.raises(ValueError) as err:
+        scenarios.load_scenario("bad")
+    assert str(err.value) == (f"scenario file {tmp_path / 'bad.json'}: task='shape_1' must be a "
+                              "mapping of task-config keys; fix the file")
