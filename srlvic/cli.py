@@ -8,8 +8,9 @@ Imports nothing from srlvic, so every tool and the launcher can build on it with
 from __future__ import annotations
 
 import os
+import re
 import sys
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import ml_collections
@@ -83,6 +84,42 @@ def _unknown_override(argv: Sequence[str]) -> str | None:
     return None
 
 
+# absl writes "flag --NAME=VALUE: " (or "flags A=..., B=...: ") before a validator's message; the
+# validators below write the tools' whole line themselves.
+_ABSL_PREFIX = re.compile(r"^flags? .*?: (?=--\w)")
+_ABSL_LINE = re.compile(r"^flags? \S+=")
+
+
+def _flag_line(line: str) -> str:
+    """absl's one-line flag error in the tools' style: a validator's own line as it is written
+    ('--workdir: required (...)'), absl's own checks as '--workers=-1: -1 is not a non-negative
+    integer'."""
+    own = _ABSL_PREFIX.sub("", line, count=1)
+    return own if own != line else line.removeprefix("flag ")
+
+
+def _given(value: Any) -> bool:
+    return value is not None and not (isinstance(value, str) and value == "")
+
+
+def require(name: str, what: str) -> None:
+    """--NAME must be given (an absl validator, so the parser's one line and exit 2). Not absl's
+    mark_flag_as_required: it lets an empty --NAME= through, and --workdir= would then mean the
+    current directory."""
+    from absl import flags
+
+    flags.register_validator(name, _given, message=f"--{name}: required ({what})")
+
+
+def require_when(name: str, other: str, value: str) -> None:
+    """--NAME must be given when --OTHER=VALUE (--slurm_partition with --launcher=slurm)."""
+    from absl import flags
+
+    flags.register_multi_flags_validator(
+        [other, name], lambda given: given[other] != value or _given(given[name]),
+        message=f"--{name}: required with --{other}={value}")
+
+
 def parse_flags(argv: list[str]) -> list[str]:
     """absl's parser, with every flag or config error turned into one line and exit status 2."""
     from absl import flags
@@ -93,10 +130,12 @@ def parse_flags(argv: list[str]) -> list[str]:
     try:
         return flags.FLAGS(argv)
     except flags.Error as e:
-        lines = [ln for ln in str(e).strip().splitlines() if ln.strip()]
-        if len(lines) > 1:  # an experiment file's own traceback: the flag, then the final error
-            fail(f"{lines[0].split(': ')[0]}: {lines[-1].strip()}")
-        fail(last_line(str(e)) or type(e).__name__)
+        lines = [ln.strip() for ln in str(e).strip().splitlines() if ln.strip()]
+        # Several failed validators are a line each, in the order they were defined: the first.
+        if len(lines) > 1 and not all(_ABSL_LINE.match(ln) for ln in lines):
+            # an experiment file's own traceback: the flag, then the final error
+            fail(f"{lines[0].split(': ')[0]}: {lines[-1]}")
+        fail(_flag_line(lines[0]) if lines else type(e).__name__)
     except (AttributeError, KeyError, TypeError, ValueError) as e:  # ml-collections override errors
         fail(_unknown_override(argv) or f"bad config override: {last_line(str(e))}")
     return []
@@ -138,25 +177,12 @@ def run_app(define_flags, main) -> None:
     app.run(quiet_main, flags_parser=help_exits_zero(parse_flags))
 
 
-def run_tool(
-    argv: Sequence[str], work: Callable[[], str], required: Mapping[str, str],
-    counts: Sequence[str] = (),
-) -> None:
-    """The main() body of a post-hoc tool: no stray arguments, every flag of `required` given
-    (name -> what it is), every flag of `counts` None or >= 1; then `work()`, whose LaunchError is
-    the one-line error and whose return value is the one line of its result (stderr)."""
-    from absl import flags
-
-    FLAGS = flags.FLAGS
+def run_tool(argv: Sequence[str], work: Callable[[], str]) -> None:
+    """The main() body of a post-hoc tool: no stray arguments (the flags' own checks are absl
+    validators: `require`, `lower_bound=`), then `work()`, whose LaunchError is the one-line error
+    and whose return value is the one line of its result (stderr)."""
     if len(argv) > 1:
         fail(f"unexpected arguments: {' '.join(argv[1:])}")
-    for name, what in required.items():
-        if not FLAGS[name].value:
-            fail(f"--{name}: required ({what})")
-    for name in counts:
-        value = FLAGS[name].value
-        if value is not None and value < 1:
-            fail(f"--{name}={value}: must be an integer >= 1")
     try:
         line = work()
     except LaunchError as e:

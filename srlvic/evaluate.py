@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from srlvic import config_checks, records
-from srlvic.cli import LaunchError, refuse_existing, run_app, run_tool
+from srlvic.cli import LaunchError, refuse_existing, require, run_app, run_tool
 from srlvic.identity import load_trial, load_trial_config
 
 
@@ -75,10 +75,12 @@ def _define_flags() -> None:
 
     flags.DEFINE_string("run", None, "Trial directory (DIR/<config.name>/seed_<n>/).")
     flags.DEFINE_integer("episodes", None,
-                         "Test episodes (default: the trial's protocol.final_test_episodes, S29).")
+                         "Test episodes (default: the trial's protocol.final_test_episodes, S29).",
+                         lower_bound=1)
     flags.DEFINE_string("layout", None,
                         "Another layout (tasks/layouts/<NAME>.json, or gen:<seed>) to test on.")
     flags.DEFINE_boolean("overwrite", False, "Replace an existing evaluation_<NAME>_<N>ep.csv.")
+    require("run", "a trial directory")
 
 
 def main(argv: Sequence[str]) -> None:
@@ -95,7 +97,7 @@ def main(argv: Sequence[str]) -> None:
         viol = sum(bool(r["violation"]) for r in rows)
         return f"{path}: {len(rows)} episodes, {succ} successes, {viol} violations"
 
-    run_tool(argv, work, {"run": "a trial directory"}, counts=("episodes",))
+    run_tool(argv, work)
 
 
 def run() -> None:

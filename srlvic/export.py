@@ -21,7 +21,7 @@ import torch
 from torch import Tensor, nn
 
 from srlvic import records
-from srlvic.cli import LaunchError, refuse_existing, run_app, run_tool
+from srlvic.cli import LaunchError, refuse_existing, require, run_app, run_tool
 from srlvic.identity import config_hash, load_trial
 from srlvic.obs import ObsScaler
 from tasks.control import denormalise
@@ -121,6 +121,8 @@ def _define_flags() -> None:
     flags.DEFINE_string("run", None, "Trial directory (DIR/<config.name>/seed_<n>/).")
     flags.DEFINE_string("out", None, "TorchScript file to write (the contract goes to OUT.json).")
     flags.DEFINE_boolean("overwrite", False, "Replace an existing OUT and OUT.json.")
+    require("run", "a trial directory")
+    require("out", "the TorchScript file to write")
 
 
 def main(argv: Sequence[str]) -> None:
@@ -134,7 +136,7 @@ def main(argv: Sequence[str]) -> None:
         export_run(FLAGS.run, FLAGS.out, FLAGS.overwrite)
         return f"{FLAGS.out}: TorchScript task policy; contract in {FLAGS.out}.json"
 
-    run_tool(argv, work, {"run": "a trial directory", "out": "the TorchScript file to write"})
+    run_tool(argv, work)
 
 
 def run() -> None:

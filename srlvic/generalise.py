@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from srlvic import config_checks, records
-from srlvic.cli import LaunchError, check_writable_dir, run_app, run_tool
+from srlvic.cli import LaunchError, check_writable_dir, require, run_app, run_tool
 from srlvic.evaluate import load_trial, refuse_existing
 from srlvic.identity import load_trial_config
 
@@ -127,9 +127,12 @@ def _define_flags() -> None:
 
     flags.DEFINE_string("run", None, "Trial directory (DIR/<config.name>/seed_<n>/).")
     flags.DEFINE_string("out", None, "Directory for generalisation.csv and generalisation.png.")
-    flags.DEFINE_integer("episodes", 10, "Test episodes per condition.")
-    flags.DEFINE_integer("generated", 4, "Held-out generated layouts (gen:<1000000 + i>).")
+    flags.DEFINE_integer("episodes", 10, "Test episodes per condition.", lower_bound=1)
+    flags.DEFINE_integer("generated", 4, "Held-out generated layouts (gen:<1000000 + i>).",
+                         lower_bound=0)
     flags.DEFINE_boolean("overwrite", False, "Replace an existing matrix in --out.")
+    require("run", "a trial directory")
+    require("out", "a directory")
 
 
 def main(argv: Sequence[str]) -> None:
@@ -138,8 +141,6 @@ def main(argv: Sequence[str]) -> None:
     F = flags.FLAGS
 
     def work() -> str:
-        if F.generated < 0:
-            raise LaunchError(f"--generated={F.generated}: must be an integer >= 0")
         path, rows = generalise_run(F.run, F.out, F.episodes, F.generated, F.overwrite)
         succ = sum(bool(r["success"]) for r in rows)
         viol = sum(bool(r["violation"]) for r in rows)
@@ -147,7 +148,7 @@ def main(argv: Sequence[str]) -> None:
         return (f"{path}: {cells} conditions x {F.episodes} episodes, {succ} successes, "
                 f"{viol} violations")
 
-    run_tool(argv, work, {"run": "a trial directory", "out": "a directory"}, counts=("episodes",))
+    run_tool(argv, work)
 
 
 def run() -> None:

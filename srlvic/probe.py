@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from srlvic import records
-from srlvic.cli import LaunchError, refuse_existing, run_app, run_tool
+from srlvic.cli import LaunchError, refuse_existing, require, run_app, run_tool
 from srlvic.identity import load_trial
 from tasks.control import denormalise_action
 from tasks.scripted_moves import random_move
@@ -111,11 +111,12 @@ def _define_flags() -> None:
 
     flags.DEFINE_string("run", None, "Trial directory (DIR/<config.name>/seed_<n>/).")
     flags.DEFINE_integer(
-        "actions", None, "Probe actions (default: the trial's protocol.probe_actions)."
-    )
+        "actions", None, "Probe actions (default: the trial's protocol.probe_actions).",
+        lower_bound=1)
     flags.DEFINE_string("out", None, "Write a new probe to this file (a name in the trial "
                         "directory, e.g. probe_1000.csv, or a path) instead of probe.csv.")
     flags.DEFINE_boolean("overwrite", False, "Replace an existing probe.csv (or --out file).")
+    require("run", "a trial directory")
 
 
 def probe_summary(path: str, rows: Sequence[Mapping[str, Any]]) -> str:
@@ -164,7 +165,7 @@ def main(argv: Sequence[str]) -> None:
                 bar.close()
         return probe_summary(path, rows)
 
-    run_tool(argv, work, {"run": "a trial directory"}, counts=("actions",))
+    run_tool(argv, work)
 
 
 def run() -> None:

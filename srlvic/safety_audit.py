@@ -42,7 +42,7 @@ import pandas as pd
 
 from analysis import safety
 from srlvic import records
-from srlvic.cli import LaunchError, check_writable_dir, refuse_existing, run_app, run_tool
+from srlvic.cli import LaunchError, check_writable_dir, refuse_existing, require, run_app, run_tool
 
 ROWS_CSV, SUMMARY_CSV, CALIBRATION_CSV = "audit_rows.csv", "audit_summary.csv", \
     "audit_calibration.csv"
@@ -337,8 +337,10 @@ def _define_flags() -> None:
     from absl import flags
 
     flags.DEFINE_string("run", None, "Trial directory (DIR/<config.name>/seed_<n>/).")
-    flags.DEFINE_integer("states", 40, "States drawn from the trial's steps.csv (half in contact).")
-    flags.DEFINE_integer("grid", 3, "Grid actions: dPx, dPy on G values, at k_min and k_max.")
+    flags.DEFINE_integer("states", 40, "States drawn from the trial's steps.csv (half in contact).",
+                         lower_bound=1)
+    flags.DEFINE_integer("grid", 3, "Grid actions: dPx, dPy on G values, at k_min and k_max.",
+                         lower_bound=1)
     flags.DEFINE_string("forces", "5,10,15,20", "Contact forces (N) of the pressed states.")
     flags.DEFINE_string("out", None, f"Output directory (default TRIAL/{safety.AUDIT_DIR}).")
     flags.DEFINE_boolean("overwrite", False, "Replace an existing audit in --out.")
@@ -346,6 +348,7 @@ def _define_flags() -> None:
                       "Audit the gate with agent.gate_recheck on/off (default: the trial's).")
     flags.DEFINE_enum("gate_fallback", None, ["least_risky", "along_force"],
                       "Audit the gate with this agent.gate_fallback (default: the trial's).")
+    require("run", "a trial directory")
 
 
 def main(argv: Sequence[str]) -> None:
@@ -365,7 +368,7 @@ def main(argv: Sequence[str]) -> None:
                 f"{f['states_contact']} contact states; AUC {f['auc_audit']:.3f}; in-contact "
                 f"recovery relieves {f['recovery_relieves']}, violates {f['recovery_violates']}")
 
-    run_tool(argv, work, {"run": "a trial directory"}, counts=("states", "grid"))
+    run_tool(argv, work)
 
 
 def run() -> None:

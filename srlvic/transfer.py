@@ -23,7 +23,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from srlvic import generalise, records
-from srlvic.cli import LaunchError, run_app, run_tool
+from srlvic.cli import LaunchError, require, run_app, run_tool
 from srlvic.evaluate import load_trial
 from srlvic.identity import load_trial_config
 
@@ -83,8 +83,10 @@ def _define_flags() -> None:
     flags.DEFINE_string("retrained", None, "Trial directory of the OU-noise retrained policy.")
     flags.DEFINE_string("out", None, "Directory for transfer.csv.")
     flags.DEFINE_string("perturbation", "deploy", "Perturbation set (tasks/perturbations/).")
-    flags.DEFINE_integer("episodes", 10, "Test episodes per policy and task.")
+    flags.DEFINE_integer("episodes", 10, "Test episodes per policy and task.", lower_bound=1)
     flags.DEFINE_boolean("overwrite", False, "Replace an existing transfer.csv in --out.")
+    require("run", "a trial directory")
+    require("out", "a directory")
 
 
 def main(argv: Sequence[str]) -> None:
@@ -103,7 +105,7 @@ def main(argv: Sequence[str]) -> None:
                                   F.overwrite)
         return "\n".join([f"{path}: {len(rows)} episodes", *summary(rows), PAPER])
 
-    run_tool(argv, work, {"run": "a trial directory", "out": "a directory"}, counts=("episodes",))
+    run_tool(argv, work)
 
 
 def run() -> None:
