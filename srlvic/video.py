@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from srlvic import config_checks, records
-from srlvic.cli import LaunchError, check_writable_dir, fail, run_app
+from srlvic.cli import LaunchError, check_writable_dir, fail, require, run_app
 from srlvic.evaluate import apply_layout, load_trial, refuse_existing
 from srlvic.identity import load_trial_config
 
@@ -275,22 +275,18 @@ def _define_flags() -> None:
     flags.DEFINE_integer("width", 480, "Frame width in pixels (a multiple of 8).")
     flags.DEFINE_integer("height", 360, "Frame height in pixels (a multiple of 8).")
     flags.DEFINE_float("fps", 10.0, "Frames per second (one frame per action; 5 = real time).")
-    flags.DEFINE_integer("max_steps", 0, "Render only up to step K (0 = the whole episode).")
+    flags.DEFINE_integer("max_steps", 0, "Render only up to step K (0 = the whole episode).",
+                         lower_bound=0)
     flags.DEFINE_boolean("overwrite", False, "Replace existing output files.")
+    require("run", "a trial directory")
+    for name in ("width", "height"):
+        flags.register_validator(name, lambda v: 64 <= v <= 4096 and v % 8 == 0,
+                                 message="must be a multiple of 8 between 64 and 4096 (the video "
+                                 "encoder's block size)")
+    flags.register_validator("fps", lambda v: 0 < v <= 120, message="must be in (0, 120]")
 
 
 def _check_flags(FLAGS) -> str | int:
-    if not FLAGS.run:
-        fail("--run: required (a trial directory)")
-    for name in ("width", "height"):
-        value = getattr(FLAGS, name)
-        if value < 64 or value > 4096 or value % 8:
-            fail(f"--{name}={value}: must be a multiple of 8 between 64 and 4096 "
-                 "(the video encoder's block size)")
-    if not FLAGS.fps > 0 or FLAGS.fps > 120:
-        fail(f"--fps={FLAGS.fps}: must be in (0, 120]")
-    if FLAGS.max_steps < 0:
-        fail(f"--max_steps={FLAGS.max_steps}: must be >= 0 (0 = the whole episode)")
     if FLAGS.layout is not None and config_checks.layout_name(FLAGS.layout):
         fail(f"--layout={FLAGS.layout!r}: " + config_checks.layout_name(FLAGS.layout))
     try:
