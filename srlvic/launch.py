@@ -38,7 +38,15 @@ import ml_collections
 
 from srlvic import config_checks, interrupt, numerics
 from srlvic.bounds import MAX_SEEDS
-from srlvic.cli import LaunchError, check_writable_dir, fail, last_line, run_app
+from srlvic.cli import (
+    LaunchError,
+    check_writable_dir,
+    fail,
+    last_line,
+    require,
+    require_when,
+    run_app,
+)
 from srlvic.identity import trial_dir, trial_state
 from srlvic.launchers import (
     check_offline_dataset,
@@ -114,14 +122,19 @@ def _define_flags() -> None:
     flags.DEFINE_enum("launcher", "local", LAUNCHERS,
                       "local: in-process / local process pool; slurm: submitit on Slurm; "
                       "submitit_local: submitit's local executor (for tests).")
-    flags.DEFINE_integer("workers", 0, "Local pool size (0 = min(cores, trials)).")
+    flags.DEFINE_integer("workers", 0, "Local pool size (0 = min(cores, trials)).",
+                         lower_bound=0)
     flags.DEFINE_string("slurm_partition", None, "Slurm partition.")
-    flags.DEFINE_integer("slurm_time_min", 24 * 60, "Slurm time limit per trial, minutes.")
-    flags.DEFINE_integer("slurm_cpus", 2, "CPUs per Slurm task.")
+    flags.DEFINE_integer("slurm_time_min", 24 * 60, "Slurm time limit per trial, minutes.",
+                         lower_bound=1)
+    flags.DEFINE_integer("slurm_cpus", 2, "CPUs per Slurm task.", lower_bound=1)
     flags.DEFINE_boolean("slurm_wait", False,
                          "With --launcher=slurm: wait for the jobs and report each (default: "
                          "submit and exit).")
     flags.DEFINE_boolean("progress", True, "Show tqdm progress bars.")
+    require("config", "e.g. --config=experiments/srl_vic.py:quick")
+    require("workdir", "root of the run directories")
+    require_when("slurm_partition", "launcher", "slurm")
 
 
 def _resolve(argv: Sequence[str]):
@@ -131,30 +144,16 @@ def _resolve(argv: Sequence[str]):
     FLAGS = flags.FLAGS
     if len(argv) > 1:
         raise LaunchError(f"unexpected arguments: {' '.join(argv[1:])}")
-    if FLAGS["config"].value is None and not FLAGS["config"].present:
-        raise LaunchError("--config: required (e.g. --config=experiments/srl_vic.py:quick)")
     try:
         config = FLAGS.config
     except Exception as e:  # missing or broken experiment file
         raise LaunchError(f"--config: {last_line(str(e))}") from None
-    if config is None:
-        raise LaunchError("--config: required (e.g. --config=experiments/srl_vic.py:quick)")
     if not isinstance(config, ml_collections.ConfigDict):  # config_flags' stand-in: a failed load
         try:
             config.to_dict()
         except Exception as e:
             raise LaunchError(f"--config: {last_line(str(e))}") from None
         raise LaunchError("--config: the experiment file's get_config() must return a ConfigDict")
-    if not FLAGS.workdir:
-        raise LaunchError("--workdir: required (root of the run directories)")
-    if FLAGS.workers < 0:
-        raise LaunchError(f"--workers={FLAGS.workers}: must be >= 0 (0 = min(cores, trials))")
-    if FLAGS.launcher == "slurm" and not FLAGS.slurm_partition:
-        raise LaunchError("--slurm_partition: required with --launcher=slurm")
-    if FLAGS.slurm_time_min < 1:
-        raise LaunchError(f"--slurm_time_min={FLAGS.slurm_time_min}: must be >= 1")
-    if FLAGS.slurm_cpus < 1:
-        raise LaunchError(f"--slurm_cpus={FLAGS.slurm_cpus}: must be >= 1")
     check_writable_dir(FLAGS.workdir, "--workdir")
     try:
         config_checks.validate(config)

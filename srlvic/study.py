@@ -278,10 +278,6 @@ def main(argv: Sequence[str]) -> None:
     try:
         if len(argv) > 1:
             raise cli.LaunchError(f"unexpected arguments: {' '.join(argv[1:])}")
-        if FLAGS.workers < 0:
-            raise cli.LaunchError(f"--workers={FLAGS.workers}: must be >= 0")
-        if FLAGS.launcher == "slurm" and not FLAGS.slurm_partition:
-            raise cli.LaunchError("--slurm_partition: required with --launcher=slurm")
         study = load_study(FLAGS.study)
         cli.check_writable_dir(FLAGS.workdir, "--workdir")
         # One study per workdir at a time (D-REL-4): a second exits 2 at once, naming the first;
@@ -357,12 +353,13 @@ def _define_flags() -> None:
     from absl import flags
 
     flags.DEFINE_string("study", None, "Study file, optionally with a variant: "
-                        "experiments/studies/quick.py:smoke.", required=True)
-    flags.DEFINE_string("workdir", None, "Root of the run directories.", required=True)
+                        "experiments/studies/quick.py:smoke.")
+    flags.DEFINE_string("workdir", None, "Root of the run directories.")
     flags.DEFINE_multi_string("set", [], "Shared override PATH=VALUE (repeatable); wins over the "
                               "study file's overrides.")
     flags.DEFINE_enum("launcher", "local", L.LAUNCHERS, "local pool, submitit_local or slurm.")
-    flags.DEFINE_integer("workers", 0, "Local pool size (0 = min(cores, trials)).")
+    flags.DEFINE_integer("workers", 0, "Local pool size (0 = min(cores, trials)).",
+                         lower_bound=0)
     flags.DEFINE_string("slurm_partition", None, "Slurm partition.")
     flags.DEFINE_integer("slurm_time_min", 24 * 60, "Slurm time limit per trial, minutes.",
                          lower_bound=1)
@@ -370,6 +367,9 @@ def _define_flags() -> None:
     flags.DEFINE_boolean("slurm_wait", False, "With --launcher=slurm: wait for the jobs.")
     flags.DEFINE_boolean("progress", True, "Show tqdm progress bars.")
     flags.DEFINE_boolean("report", True, "Build DIR/report/ at the end.")
+    cli.require("study", "e.g. --study=experiments/studies/quick.py:smoke")
+    cli.require("workdir", "root of the run directories")
+    cli.require_when("slurm_partition", "launcher", "slurm")
 
 
 if __name__ == "__main__":

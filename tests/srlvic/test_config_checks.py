@@ -58,6 +58,11 @@ BAD = [
     ("--seeds=2-0", "--seeds"),
     ("--seeds=a", "--seeds"),
     ("--launcher=slurm", "slurm_partition"),
+    # absl validators (srlvic.cli.require, lower_bound=): absl's "flag " prefix dropped
+    ("--workdir=", "--workdir: required (root of the run directories)"),
+    ("--workers=-1", "--workers=-1: -1 is not a non-negative integer"),
+    ("--slurm_cpus=0", "--slurm_cpus=0: 0 is not a positive integer"),
+    ("--slurm_time_min=0", "--slurm_time_min=0"),
 ]
 
 

@@ -119,6 +119,10 @@ def test_bad_cohort_entries_are_refused(tmp_path, entry):
     (["--study=experiments/studies/quick.py:smoke", "--set=agent.nope=1"], "no such config"),
     (["--study=experiments/studies/quick.py:smoke", "--set=agent.eps_risk=1.5"], "eps_risk"),
     (["--study=experiments/studies/quick.py:smoke", "--set=oops"], "PATH=VALUE"),
+    (["--study=experiments/studies/quick.py:smoke", "--launcher=slurm"],
+     "--slurm_partition: required with --launcher=slurm"),
+    (["--study=experiments/studies/quick.py:smoke", "--workers=-1"], "--workers=-1"),
+    (["--study="], "--study: required"),
 ])
 def test_bad_input_exits_2_with_one_line_before_any_work(tmp_path, args, match):
     out = _cli(*args, f"--workdir={tmp_path / 'w'}")
