@@ -30,6 +30,7 @@ and a one-screen summary is printed.
 
 from __future__ import annotations
 
+import ast
 import importlib.util
 import itertools
 import os
@@ -112,30 +113,28 @@ def load_study(spec: str) -> dict[str, Any]:
     return study
 
 
-def _coerce(current: Any, value: Any, path: str) -> Any:
-    """`value` (from a study file or a --set string) as the type of the config's `current`."""
-    if isinstance(value, str) and not isinstance(current, str):
-        text = value.strip()
-        if isinstance(current, bool):
-            if text.lower() not in ("true", "false"):
-                raise cli.LaunchError(f"{path}={value!r}: must be true or false")
-            return text.lower() == "true"
-        try:
-            import ast
-
-            value = ast.literal_eval(text)
-        except (ValueError, SyntaxError):
-            raise cli.LaunchError(f"{path}={value!r}: not a {type(current).__name__}") from None
-    if isinstance(current, float) and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if isinstance(current, tuple) and isinstance(value, list):
-        return tuple(value)
-    if type(value) is not type(current):
-        raise cli.LaunchError(f"{path}={value!r}: must be a {type(current).__name__}")
-    return value
+def _literal(current: Any, value: Any, path: str) -> Any:
+    """A --set string read as a Python literal when the field is no string ("0.5", "(1, 2)"),
+    true / false for a bool field. ml-collections converts no string (it only widens int to float
+    and list to tuple), so this reading stays ours."""
+    if not isinstance(value, str) or isinstance(current, str):
+        return value
+    text = value.strip()
+    if isinstance(current, bool):
+        if text.lower() not in ("true", "false"):
+            raise cli.LaunchError(f"{path}={value!r}: must be true or false")
+        return text.lower() == "true"
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        raise cli.LaunchError(f"{path}={value!r}: not a {type(current).__name__}") from None
 
 
 def set_path(config: ml_collections.ConfigDict, path: str, value: Any) -> None:
+    """config.<path> = value, the field's type kept (a study file's value or a --set string).
+    ml-collections sets it (update_from_flattened_dict: int -> float, list -> tuple, any other
+    type a TypeError); an unknown field is named first with its nearest names, since
+    ml-collections would add a new leaf to an unlocked config."""
     from analysis.clihelp import nearest
 
     node, parts = config, path.split(".")
@@ -146,8 +145,12 @@ def set_path(config: ml_collections.ConfigDict, path: str, value: Any) -> None:
     leaf = parts[-1]
     if leaf not in node or isinstance(node[leaf], ml_collections.ConfigDict):
         raise cli.LaunchError(f"{path}: no such config field{nearest(leaf, node.keys())}")
-    with config.unlocked():
-        node[leaf] = _coerce(node[leaf], value, path)
+    current = node[leaf]
+    value = _literal(current, value, path)
+    try:
+        config.update_from_flattened_dict({path: value})
+    except TypeError:
+        raise cli.LaunchError(f"{path}={value!r}: must be a {type(current).__name__}") from None
 
 
 def parse_sets(items: Sequence[str]) -> dict[str, str]:

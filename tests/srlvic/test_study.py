@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import glob
+import re
 import subprocess
 import sys
 from pathlib import Path
 
+import ml_collections
 import pytest
 
 from srlvic import cli
@@ -33,15 +35,30 @@ def test_grid_points_and_names():
     (0.7, "0.5", 0.5), (3, "7", 7), (True, "false", False), ("paper", "progress", "progress"),
     (1.0, 2, 2.0), ((1.0, 2.0), "(3.0, 4.0)", (3.0, 4.0)),
 ])
-def test_coerce_keeps_the_config_type(current, text, expected):
-    value = S._coerce(current, text, "x")
-    assert value == expected and type(value) is type(expected)
+def test_set_path_keeps_the_config_type(current, text, expected):
+    config = ml_collections.ConfigDict({"agent": {"x": current}})
+    S.set_path(config, "agent.x", text)
+    assert config.agent.x == expected and type(config.agent.x) is type(expected)
 
 
-@pytest.mark.parametrize("current, text", [(0.7, "abc"), (3, "1.5"), (True, "yes")])
-def test_coerce_refuses_other_types(current, text):
-    with pytest.raises(cli.LaunchError):
-        S._coerce(current, text, "x")
+@pytest.mark.parametrize("current, text", [(0.7, "abc"), (3, "1.5"), (True, "yes"), ("a", 3)])
+def test_set_path_refuses_other_types(current, text):
+    config = ml_collections.ConfigDict({"agent": {"x": current}})
+    with pytest.raises(cli.LaunchError, match="agent.x="):
+        S.set_path(config, "agent.x", text)
+    assert config.agent.x == current
+
+
+@pytest.mark.parametrize("path, words", [
+    ("agent.eps_rsk", "agent.eps_rsk: no such config field (did you mean eps_risk?)"),
+    ("agnt.eps_risk", "agnt.eps_risk: no such config field (did you mean agent?)"),
+    ("agent", "agent: no such config field"),
+])
+def test_set_path_names_the_nearest_fields(path, words):
+    config = ml_collections.ConfigDict({"agent": {"eps_risk": 0.5}})
+    with pytest.raises(cli.LaunchError, match=re.escape(words)):
+        S.set_path(config, path, "0.7")
+    assert config.to_dict() == {"agent": {"eps_risk": 0.5}}  # nothing added
 
 
 @pytest.mark.parametrize("stem", STUDIES)
