@@ -1,6 +1,6 @@
 """Scripted demonstrations for the offline dataset (D-LEARN-5): whole follower episodes.
 
-`offline.demo_episodes` episodes of the centreline follower (`tasks.follow.follower_move`), each
+`offline.demo_episodes` episodes of the centreline follower (`tasks.follower.follower_move`), each
 from the task's own start (entrance, start noise) with the stiffness entries at
 `offline.demo_stiffness` (normalised, 1 = k_max) and a move size drawn uniformly per episode from
 `offline.demo_dp` (m). They push the ball row round the maze the way the calibration measured
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tasks.follow import LOOKAHEAD, follower_move
+from tasks.follower import LOOKAHEAD, follower_move
 from tasks.scripted_moves import Recorder
 
 

@@ -19,6 +19,7 @@ import warnings
 import numpy as np
 from dm_control import composer
 
+from tasks.follower import LOOKAHEAD, follower_move
 from tasks.maze_task import MazeTask
 
 # Importing dm_control.composer runs warnings.simplefilter('always', DeprecationWarning) for the
@@ -145,8 +146,6 @@ class MazeEnv:
         starts where the follower got to, the balls where it pushed them. A lead-in that ends the
         episode (violation, goal, entrance) is dropped for a plain start. Returns the actions run.
         """
-        from tasks.follow import LOOKAHEAD, follower_move
-
         cfg = self.task_cfg
         k, dp = float(cfg.demo_start_k), float(cfg.demo_start_dp)
         for _ in range(actions):

@@ -22,22 +22,7 @@ import numpy as np
 from absl import app, flags
 
 from tasks import cli
-
-LOOKAHEAD = 0.03  # m: the default centreline look-ahead of the follower's target
-
-
-def follower_move(layout, xy: np.ndarray, dp: float, lookahead: float) -> np.ndarray:
-    """dP (m) of one scripted action: towards the centreline point `lookahead` ahead of the
-    projection of `xy`, at most `dp` long and never beyond the goal."""
-    s = layout.progress(xy)
-    target = layout.point_at(min(s + lookahead, layout.length))
-    d = target - xy
-    n = float(np.linalg.norm(d))
-    if n < 1e-9:
-        return np.zeros(2)
-    if s + lookahead >= layout.length:  # last stretch: stop at the goal
-        return d / n * min(dp, n)
-    return d / n * dp
+from tasks.follower import LOOKAHEAD, follower_move
 
 
 def follow(task_cfg, controller_cfg, *, k: float, dp: float, actions: int, gamma: float,
