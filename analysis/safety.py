@@ -183,6 +183,24 @@ def audit_figures(rows: pd.DataFrame, eps: float) -> dict[str, Any]:
     return flat
 
 
+FORCE_BINS_N = (IN_CONTACT_N, 5.0, 10.0, 15.0, 20.0, np.inf)  # |F| before the action (N)
+
+
+def by_force(rows: pd.DataFrame) -> pd.DataFrame:
+    """The audit's in-contact actions per kind (task, recovery, gate, recorded) and bin of |F|
+    before the action: actions, the share that relieves, that violates and that points into the
+    contact, and the mean |F| before and after (what a recovery does at 5 N and at 20 N)."""
+    contact = rows[(rows["f_before"] >= IN_CONTACT_N) & (rows["kind"] != "grid")]
+    bins = pd.cut(contact["f_before"], FORCE_BINS_N, right=False)
+    g = contact.assign(f_bin=bins.astype(str)).groupby(["kind", "f_bin"], sort=False)
+    table = g.agg(actions=("relieves", "size"), relieves=("relieves", "mean"),
+                  violates=("violation", "mean"), into_contact=("into_contact", "mean"),
+                  f_before=("f_before", "mean"), f_after=("f_after", "mean")).reset_index()
+    order = {str(c): i for i, c in enumerate(bins.cat.categories)}
+    return table.sort_values(["kind", "f_bin"], key=lambda c: c.map(order) if c.name == "f_bin"
+                             else c, ignore_index=True)
+
+
 # -- the figure ----------------------------------------------------------------------------------
 def audit_figure(rows: pd.DataFrame, runs: dict[str, list[int]], path: str | Path,
                  title: str = "") -> Path:

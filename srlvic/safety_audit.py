@@ -23,8 +23,9 @@ Each row: the critic's risk of the executed action (max over the twins), then th
 |F| after it.
 
 Outputs under --out (default TRIAL/safety_audit; an existing audit needs --overwrite):
-audit_rows.csv (one row per state x action), audit_calibration.csv, audit_summary.json (`flat`:
-the figures, also audit_summary.csv), audit.png. Beside the audit's own figures the summary holds
+audit_rows.csv (one row per state x action), audit_calibration.csv, audit_by_force.csv (in-contact
+actions per kind and |F| bin), audit_summary.json (`flat`: the figures, also audit_summary.csv),
+audit.png. Beside the audit's own figures the summary holds
 the record figures of analysis.safety on steps.csv (`records_*`) and on every online step of the
 checkpoint's buffers (`buffer_*`: the constraint buffer's executed actions and costs, the task
 buffer's proposed actions, so recovery = the two differ), with Q_risk's AUC on the online and the
@@ -46,6 +47,7 @@ from srlvic.cli import LaunchError, check_writable_dir, refuse_existing, require
 
 ROWS_CSV, SUMMARY_CSV, CALIBRATION_CSV = "audit_rows.csv", "audit_summary.csv", \
     "audit_calibration.csv"
+BY_FORCE_CSV = "audit_by_force.csv"  # in-contact actions per kind and |F| bin (safety.by_force)
 ROW_COLUMNS = (
     "state", "source", "site", "force_target", "episode", "step", "replay_error_m", "px", "py",
     "f_before", "kind", "index", "a_kx", "a_ky", "a_dpx", "a_dpy", "risk", "above_eps",
@@ -314,9 +316,12 @@ def audit_run(run: str, n_states: int, grid: int, forces: Sequence[float], out: 
     out_dir.mkdir(parents=True, exist_ok=True)
     records.write_csv_atomic(out_dir / ROWS_CSV, rows, ROW_COLUMNS)
     records.write_csv_atomic(out_dir / CALIBRATION_CSV, cal, list(cal.columns))
+    force_table = safety.by_force(rows)
+    records.write_csv_atomic(out_dir / BY_FORCE_CSV, force_table, list(force_table.columns))
     records.write_csv_atomic(out_dir / SUMMARY_CSV, [flat], list(flat))
     summary = {"flat": flat, "unreached_contact_states": unreached, "states": n_states,
-               "grid": grid, "forces": list(forces), "calibration": cal.to_dict("records")}
+               "grid": grid, "forces": list(forces), "calibration": cal.to_dict("records"),
+               "by_force": force_table.to_dict("records")}
     records.write_json_atomic(out_dir / safety.SUMMARY_JSON, summary)
     safety.audit_figure(rows, runs, out_dir / safety.FIGURE,
                         title=f"{config.name} seed {config.seed}: safety audit")

@@ -88,3 +88,19 @@ def test_report_includes_a_trials_audit(tmp_path):
     assert "(../runs/srl_vic-smoke/seed_0/safety_audit/audit.png)" in section
     (d / safety.SUMMARY_JSON).unlink()
     assert "## Safety audit" not in build_report(runs, out).read_text()
+
+
+def test_by_force_splits_the_in_contact_actions_by_kind_and_force():
+    rows = pd.DataFrame({
+        "kind": ["recovery", "recovery", "recovery", "task", "grid", "recovery"],
+        "f_before": [3.0, 4.0, 18.0, 18.0, 18.0, 0.5],  # the last one is not in contact
+        "f_after": [9.0, 2.0, 9.0, 30.0, 1.0, 9.0],
+        "relieves": [0, 1, 1, 0, 1, 0], "violation": [0, 0, 0, 1, 0, 0],
+        "into_contact": [1, 0, 1, 1, 0, 1]})
+    table = safety.by_force(rows).set_index(["kind", "f_bin"])
+    assert list(table.index) == [("recovery", "[1.0, 5.0)"), ("recovery", "[15.0, 20.0)"),
+                                 ("task", "[15.0, 20.0)")]
+    low = table.loc[("recovery", "[1.0, 5.0)")]
+    assert (low["actions"], low["relieves"], low["into_contact"]) == (2, 0.5, 0.5)
+    assert (low["f_before"], low["f_after"]) == (3.5, 5.5)
+    assert table.loc[("task", "[15.0, 20.0)"), "violates"] == 1.0

@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from analysis import safety
@@ -90,6 +91,10 @@ def test_audit_of_a_smoke_trial(trial):
         assert isinstance(f[key], (int, float)) and np.isfinite(f[key]), key
     # at least the recovery action of every pressed state (each is in contact)
     assert f["recovery_in_contact"] >= f["states_contact"] and 0 <= f["recovery_relieves"] <= 1
+    by_force = pd.read_csv(out / safety_audit.BY_FORCE_CSV)  # the same actions, split by |F|
+    recovery = by_force[by_force["kind"] == "recovery"]
+    assert recovery["actions"].sum() == f["recovery_in_contact"]
+    assert [r["actions"] for r in summary["by_force"]] == by_force["actions"].tolist()
     for prefix in ("records", "buffer"):
         for name in ("relieves", "into_contact", "violates"):
             value = f[f"{prefix}_in_contact_recovery_{name}"]
