@@ -59,6 +59,11 @@ MUTATIONS = (
         "return rew + self.gamma * (next_q - alpha * next_log_prob)",
         "tests/srlvic/agents/test_sac.py", "the S19 mask in the SAC critic target",
     ),
+    Mutation(
+        "compiled-adam-betas", "srlvic/agents/gradient.py",
+        'beta1, beta2 = group["betas"]', 'beta2, beta1 = group["betas"]',
+        "tests/srlvic/agents/test_compiled.py", "the compiled path's Adam (D-PERF-3)",
+    ),
 )
 
 

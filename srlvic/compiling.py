@@ -14,9 +14,9 @@ def compile_starts(key: tuple, compile_after: int | None, opt, on_stage) -> floa
     """The console's line before a one-off torch.compile (D-UX-2): if the next update of `key`
     (name, shapes) is its first compiled one in this process, says so and returns the start time
     (for its 'compile_done' line), else None."""
-    from srlvic.agents import fused
+    from srlvic.agents import gradient
 
-    if compile_after is None or key in _COMPILED or not fused.use_compiled(compile_after, opt):
+    if compile_after is None or key in _COMPILED or not gradient.use_compiled(compile_after, opt):
         return None
     _COMPILED.add(key)
     on_stage("compile", {"update": key[0]})

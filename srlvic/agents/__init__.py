@@ -11,7 +11,7 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-import srlvic.agents.fused as fused
+import srlvic.agents.gradient as gradient
 from srlvic.agents.networks import squashed_sample
 from srlvic.agents.recovery import RecoveryPolicy
 from srlvic.agents.sac import SAC
@@ -96,27 +96,26 @@ def update_risk(
 ) -> dict[str, Tensor]:
     """S16 + S17, as Recovery RL's QRiskWrapper.update_parameters: Q_risk step (a' from the task
     policy), then the recovery step on the same batch through the updated, frozen Q_risk."""
-    if fused.use_compiled(safety_critic.compile_after, safety_critic.opt):
-        # The noise of a' (task policy) and a~ (recovery), drawn here as the eager path draws it.
-        noise_next = torch.randn(batch["act"].shape, generator=task_policy.generator)
-        noise_rec = torch.randn(batch["act"].shape, generator=recovery_policy.generator)
-        adam = [fused.adam_args(safety_critic.opt), fused.adam_args(recovery_policy.opt)]
-        return fused.compiled_function(_update_risk_fused)(
-            safety_critic, recovery_policy, task_policy, batch, noise_next, noise_rec, adam
-        )
-    info = safety_critic.update(batch, task_policy)
-    info.update(recovery_policy.update(batch, safety_critic))
-    return info
+    # The noise of a' (task policy) and of a~ (recovery), the same on both paths.
+    noise_next = torch.randn(batch["act"].shape, generator=task_policy.generator)
+    noise_rec = torch.randn(batch["act"].shape, generator=recovery_policy.generator)
+    opts = (safety_critic.opt, recovery_policy.opt)
+    update = _update_risk
+    if gradient.use_compiled(safety_critic.compile_after, safety_critic.opt):
+        opts = tuple(gradient.adam_state(o) for o in opts)
+        update = gradient.compiled_function(_update_risk)
+    return update(safety_critic, recovery_policy, task_policy, batch, noise_next, noise_rec, opts)
 
 
-def _update_risk_fused(
-    safety_critic, recovery_policy, task_policy, batch, noise_next, noise_rec, adam
+def _update_risk(
+    safety_critic, recovery_policy, task_policy, batch, noise_next, noise_rec, opts
 ) -> dict[str, Tensor]:
-    """`update_risk` in functional form, compiled as one graph (D-PERF-1)."""
+    """`update_risk`, eager or traced into one graph (D-PERF-1); opts: the optimisers of Q_risk
+    and the recovery policy (`gradient.Optimiser`)."""
     with torch.no_grad():
         next_act, _ = squashed_sample(*task_policy.actor(batch["next_obs"]), noise_next)
-    info = safety_critic._update_fused(batch, next_act, adam[0])
-    info.update(recovery_policy._update_fused(batch, safety_critic, noise_rec, adam[1]))
+    info = safety_critic.step(batch, next_act, opts[0])
+    info.update(recovery_policy.step(batch, safety_critic, noise_rec, opts[1]))
     return info
 
 

@@ -6,7 +6,7 @@
 - `GaussianActor`: the SAC tanh-Gaussian actor (S19).
 - `layernorm=True` (agent.critic_layernorm / agent.actor_layernorm, D-LEARN-2): a LayerNorm after
   each hidden Linear, before its ReLU (as RLPD's critics); False builds exactly the paper's nets.
-- `polyak_`: target update theta' <- theta' + tau (theta - theta') as one foreach kernel.
+- `polyak_`: target update theta' <- theta' + tau (theta - theta'), in place.
 
 Every Linear is xavier-uniform initialised with zero bias, as Recovery RL / pranz24 SAC do.
 """
@@ -32,9 +32,11 @@ def linear(in_dim: int, out_dim: int) -> nn.Linear:
 
 
 def polyak_(target: list[Tensor], online: list[Tensor], tau: float) -> None:
-    """theta_target <- (1 - tau) theta_target + tau theta_online, in place, one foreach call."""
+    """theta_target <- (1 - tau) theta_target + tau theta_online, in place (public per-tensor
+    lerps; in the compiled graph inductor fuses them with the rest of the update)."""
     with torch.no_grad():
-        torch._foreach_lerp_(target, online, tau)
+        for t, o in zip(target, online, strict=True):
+            t.lerp_(o, tau)
 
 
 def hidden_layers(in_dim: int, hidden: int, layernorm: bool) -> list[nn.Module]:

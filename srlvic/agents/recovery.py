@@ -13,8 +13,9 @@ Two options of the loss (D-SAFE-1, D-SAFE-2):
   executed action, zero in a coordinate that the clamp holds at the bound.
 - `risk_reduce` 'max' (Recovery RL), 'mean' or 'min' over the twin heads.
 
-`_update_fused` is the update in functional form for the compiled path (`agent.compile`,
-D-PERF-1; run by `srlvic.agents.update_risk`).
+`recovery_loss` is a pure function of the parameters, the wrenches and the sampling noise;
+`RecoveryPolicy.step` is the one update, run eager or in the compiled graph of
+`srlvic.agents.update_risk` (`agent.compile`, D-PERF-1).
 """
 
 from __future__ import annotations
@@ -24,10 +25,10 @@ import math
 import numpy as np
 import torch
 from torch import Tensor, nn
+from torch.func import functional_call
 
-import srlvic.agents.fused as fused
+import srlvic.agents.gradient as gradient
 from srlvic.agents.networks import linear
-from srlvic.agents.sac import _adam
 
 # Recovery RL clamps the recovery log-std only from below, at log(1e-6): an algorithm constant.
 LOG_STD_MIN = math.log(1e-6)
@@ -51,6 +52,13 @@ class RecoveryMLP(nn.Module):
         return torch.tanh(self.net(wrench)), self.log_std.clamp(min=LOG_STD_MIN)
 
 
+def recovery_loss(params, recovery, safety_critic, wrench: Tensor, noise: Tensor):
+    """`recovery.loss` of the reparameterised sample a~ = tanh mean + std * noise of the policy
+    net at `params`, Q_risk frozen; no aux."""
+    mean, log_std = functional_call(recovery.policy, params, (wrench,))
+    return recovery.loss(safety_critic, wrench, mean + log_std.exp() * noise), ()
+
+
 class RecoveryPolicy:
     """S17 recovery policy. All state (net, log_std, optimiser, RNG) is in `state_dict()`."""
 
@@ -72,7 +80,7 @@ class RecoveryPolicy:
         with torch.random.fork_rng():
             torch.manual_seed(seed)
             self.policy = RecoveryMLP(wrench_dim, act_dim, hidden, init_std)
-        self.opt = _adam(self.policy.parameters(), lr)
+        self.opt = gradient.adam(self.policy.parameters(), lr)
         self.generator = torch.Generator().manual_seed(seed)
 
     def sample(self, wrench: Tensor) -> Tensor:
@@ -94,36 +102,18 @@ class RecoveryPolicy:
         return safety_critic.frozen_risk(wrench, act, self.risk_reduce).mean()
 
     def update(self, batch: dict[str, Tensor], safety_critic) -> dict[str, Tensor]:
-        """One step on `loss` (by default mean_b max_k Q_risk_k(w_b, a~_b)), Q_risk frozen.
+        """One eager step on `loss` (by default mean_b max_k Q_risk_k(w_b, a~_b)), Q_risk frozen.
         batch: obs (first dims = w)."""
+        noise = torch.randn(len(batch["obs"]), len(self.policy.log_std), generator=self.generator)
+        return self.step(batch, safety_critic, noise, self.opt)
+
+    def step(self, batch: dict[str, Tensor], safety_critic, noise: Tensor, opt) -> dict:
+        """The recovery step, eager or traced into one graph, for given sampling noise (`opt`:
+        `self.opt` or its `gradient.AdamState`)."""
         wrench = batch["obs"][:, : safety_critic.wrench_dim]
-        loss = self.loss(safety_critic, wrench, self.sample(wrench))
-        self.opt.zero_grad(set_to_none=True)
-        loss.backward()
-        self.opt.step()
-        return {
-            "recovery_loss": loss.detach(),
-            "recovery_std": self.policy.log_std.detach().exp().mean(),
-        }
-
-    def _update_fused(
-        self, batch: dict[str, Tensor], safety_critic, noise: Tensor, adam: fused.AdamArgs
-    ) -> dict[str, Tensor]:
-        """`update` in functional form for `torch.compile` (`noise` of a~ given, `adam` of
-        `self.opt`)."""
-        wrench = batch["obs"][:, : safety_critic.wrench_dim]
-
-        def loss_fn(p):  # `loss`, Q_risk frozen (detached weights)
-            mean, log_std = torch.func.functional_call(self.policy, p, (wrench,))
-            return self.loss(safety_critic, wrench, mean + log_std.exp() * noise), ()
-
-        params = fused.params_of(self.policy)
-        grads, loss, _ = fused.value_and_grads(loss_fn, params)
-        fused.adam_(list(params.values()), list(grads.values()), adam)
-        return {
-            "recovery_loss": loss.detach(),
-            "recovery_std": self.policy.log_std.detach().exp().mean(),
-        }
+        loss, _ = gradient.step(opt, lambda p: recovery_loss(p, self, safety_critic, wrench, noise),
+                                gradient.params_of(self.policy))
+        return {"recovery_loss": loss, "recovery_std": self.policy.log_std.detach().exp().mean()}
 
     def state_dict(self) -> dict:
         return {

@@ -2,9 +2,10 @@
 
 Twin critics with a Polyak target, tanh-Gaussian actor, fixed or learned temperature, as Recovery
 RL's SAC (pranz24) but without its quirks: the actor loss runs after the critic step through a
-frozen critic (no critic gradients built), no `.item()` in the update, fused Adam and a foreach
-Polyak update. With `compile_after` set (`agent.compile`, D-PERF-1) `update` runs
-`_update_fused`, the same update in functional form, as one compiled graph (`agents/fused.py`).
+frozen critic (no critic gradients built), no `.item()` in the update. The three losses are pure
+functions of the parameters, the batch and the sampling noise; `SAC._update` is the one update,
+run eager or, with `compile_after` set (`agent.compile`, D-PERF-1), as one compiled graph
+(`agents/gradient.py`).
 """
 
 from __future__ import annotations
@@ -12,27 +13,29 @@ from __future__ import annotations
 import numpy as np
 import torch
 from torch import Tensor
+from torch.func import functional_call
 
-import srlvic.agents.fused as fused
+import srlvic.agents.gradient as gradient
 from srlvic.agents.networks import GaussianActor, TwinQ, polyak_, squashed_sample
 
 
-def _losses_info(critic_loss, actor_loss, q, log_prob, alpha) -> dict[str, Tensor]:
-    """The logged scalars of one SAC update, the same on the eager and the compiled path."""
-    return {
-        "critic_loss": critic_loss.detach(),
-        "actor_loss": actor_loss.detach(),
-        "q": q.detach().mean(),
-        "entropy": -log_prob.detach().mean(),
-        "alpha": alpha,
-    }
+def critic_loss(params, critic: TwinQ, obs, act, y) -> tuple[Tensor, Tensor]:
+    """MSE(Q1, y) + MSE(Q2, y): both twins at (s, a) against the Bellman target y; aux Q (2, B)."""
+    q = functional_call(critic, params, (obs, act))
+    return (q - y).pow(2).mean(1).sum(), q
 
 
-def _adam(params, lr: float) -> torch.optim.Adam:
-    try:
-        return torch.optim.Adam(params, lr=lr, fused=True)
-    except (RuntimeError, TypeError):  # a torch build without the fused CPU kernel
-        return torch.optim.Adam(params, lr=lr)
+def actor_loss(params, actor: GaussianActor, critic: TwinQ, obs, noise, alpha):
+    """mean(alpha log pi(a~|s) - min_k Q_k(s, a~)), a~ = tanh(mean + std * noise), through the
+    critic frozen (detached weights: no critic gradients); aux log pi(a~|s)."""
+    pi_act, log_prob = squashed_sample(*functional_call(actor, params, (obs,)), noise)
+    pi_q = critic.frozen_select(obs, pi_act, reduce="min")
+    return (alpha * log_prob - pi_q).mean(), log_prob
+
+
+def alpha_loss(params, log_prob: Tensor, target_entropy: float) -> tuple[Tensor, tuple]:
+    """Temperature: -mean(log_alpha * (log pi + target_entropy)), log pi held constant; no aux."""
+    return -(params["log_alpha"] * (log_prob.detach() + target_entropy)).mean(), ()
 
 
 class SAC:
@@ -65,9 +68,9 @@ class SAC:
         self.critic_target.requires_grad_(False)
         # log_alpha is a parameter even when fixed, so the state has one shape in both modes.
         self.log_alpha = torch.tensor(float(np.log(alpha)), requires_grad=learn_alpha)
-        self.actor_opt = _adam(self.actor.parameters(), lr)
-        self.critic_opt = _adam(self.critic.parameters(), lr)
-        self.alpha_opt = _adam([self.log_alpha], lr) if learn_alpha else None
+        self.actor_opt = gradient.adam(self.actor.parameters(), lr)
+        self.critic_opt = gradient.adam(self.critic.parameters(), lr)
+        self.alpha_opt = gradient.adam([self.log_alpha], lr) if learn_alpha else None
         self._online = list(self.critic.parameters())
         self._target = list(self.critic_target.parameters())
         self.generator = torch.Generator().manual_seed(seed)
@@ -94,44 +97,43 @@ class SAC:
     def update(self, batch: dict[str, Tensor]) -> dict[str, Tensor]:
         """One gradient step of critic, actor (and temperature). batch: obs, act, rew, next_obs,
         mask."""
+        # The noise of a' (Bellman target) and of a~ (actor loss), in this order on both paths.
+        noise = [torch.randn(batch["act"].shape, generator=self.generator) for _ in range(2)]
+        opts = (self.critic_opt, self.actor_opt, self.alpha_opt)
+        update = SAC._update
+        if gradient.use_compiled(self.compile_after, self.critic_opt):
+            opts = tuple(gradient.adam_state(o) for o in opts)
+            update = gradient.compiled_function(SAC._update)
+        return update(self, batch, *noise, opts)
+
+    def _update(self, batch, noise_next: Tensor, noise_pi: Tensor, opts: tuple) -> dict:
+        """The update, eager or traced into one graph: the critic step, then the actor and
+        temperature steps through the updated critic, then Polyak. opts: the optimisers of critic,
+        actor and temperature (`gradient.Optimiser`)."""
         obs, act, rew, next_obs, mask = (
             batch[k] for k in ("obs", "act", "rew", "next_obs", "mask")
         )
-        if fused.use_compiled(self.compile_after, self.critic_opt):
-            # The noise of a' and a~, drawn here in the eager order; the graph does the rest.
-            noise = [torch.randn(act.shape, generator=self.generator) for _ in range(2)]
-            adam = [fused.adam_args(o) for o in (self.critic_opt, self.actor_opt, self.alpha_opt)]
-            return fused.compiled_function(SAC._update_fused)(self, batch, *noise, adam)
         alpha = self.alpha
-
-        # Critic: MSE of both twins to the Bellman target (`_bellman_target`), a' ~ pi(s').
         with torch.no_grad():
-            next_act, next_log_prob = self.sample(next_obs)
+            next_act, next_log_prob = squashed_sample(*self.actor(next_obs), noise_next)
             y = self._bellman_target(rew, next_obs, mask, next_act, next_log_prob, alpha)
-        q = self.critic(obs, act)  # (2, B)
-        critic_loss = (q - y).pow(2).mean(1).sum()  # MSE(Q1, y) + MSE(Q2, y)
-        self.critic_opt.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        self.critic_opt.step()
-
-        # Actor: mean(alpha log pi(a~|s) - min_k Q_k(s, a~)), through the just-updated, frozen
-        # critic.
-        pi_act, log_prob = self.sample(obs)
-        pi_q = self.critic.frozen_select(obs, pi_act, reduce="min")
-        actor_loss = (alpha * log_prob - pi_q).mean()
-        self.actor_opt.zero_grad(set_to_none=True)
-        actor_loss.backward()
-        self.actor_opt.step()
-
-        info = _losses_info(critic_loss, actor_loss, q, log_prob, alpha)
-        # Temperature: -mean(log_alpha * (log pi + target_entropy)), target entropy -act_dim.
+        c_loss, q = gradient.step(opts[0], lambda p: critic_loss(p, self.critic, obs, act, y),
+                                  gradient.params_of(self.critic))
+        # The actor through the just-updated critic, the temperature on the actor's log pi.
+        a_loss, log_prob = gradient.step(
+            opts[1], lambda p: actor_loss(p, self.actor, self.critic, obs, noise_pi, alpha),
+            gradient.params_of(self.actor))
+        info = {
+            "critic_loss": c_loss,
+            "actor_loss": a_loss,
+            "q": q.detach().mean(),
+            "entropy": -log_prob.detach().mean(),
+            "alpha": alpha,
+        }
         if self.learn_alpha:
-            alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
-            self.alpha_opt.zero_grad(set_to_none=True)
-            alpha_loss.backward()
-            self.alpha_opt.step()
-            info["alpha_loss"] = alpha_loss.detach()
-
+            info["alpha_loss"], _ = gradient.step(
+                opts[2], lambda p: alpha_loss(p, log_prob, self.target_entropy),
+                {"log_alpha": self.log_alpha})
         polyak_(self._target, self._online, self.tau)
         return info
 
@@ -140,50 +142,6 @@ class SAC:
         a' ~ pi(s'); call without autograd."""
         next_q = self.critic_target.no_grad(next_obs, next_act).min(0).values
         return rew + mask * self.gamma * (next_q - alpha * next_log_prob)
-
-    def _update_fused(
-        self, batch: dict[str, Tensor], noise_next: Tensor, noise_pi: Tensor, adam: list
-    ) -> dict[str, Tensor]:
-        """`update` in functional form for `torch.compile`: the same losses in the same order,
-        gradients by torch.func, Adam's arithmetic on the optimisers' own state (`adam`: the
-        fused.AdamArgs of critic_opt, actor_opt, alpha_opt)."""
-        obs, act, rew, next_obs, mask = (
-            batch[k] for k in ("obs", "act", "rew", "next_obs", "mask")
-        )
-        alpha = self.alpha
-        actor_p, critic_p = fused.params_of(self.actor), fused.params_of(self.critic)
-        with torch.no_grad():
-            next_act, next_log_prob = squashed_sample(*self.actor(next_obs), noise_next)
-            y = self._bellman_target(rew, next_obs, mask, next_act, next_log_prob, alpha)
-
-        def critic_loss_fn(p):  # MSE(Q1, y) + MSE(Q2, y)
-            q = torch.func.functional_call(self.critic, p, (obs, act))
-            return (q - y).pow(2).mean(1).sum(), q
-
-        grads, critic_loss, q = fused.value_and_grads(critic_loss_fn, critic_p)
-        fused.adam_(list(critic_p.values()), list(grads.values()), adam[0])
-
-        def actor_loss_fn(p):  # through the just-updated critic, frozen (detached weights)
-            pi_act, log_prob = squashed_sample(*torch.func.functional_call(self.actor, p, obs),
-                                               noise_pi)
-            pi_q = self.critic.frozen_select(obs, pi_act, reduce="min")
-            return (alpha * log_prob - pi_q).mean(), log_prob
-
-        grads, actor_loss, log_prob = fused.value_and_grads(actor_loss_fn, actor_p)
-        fused.adam_(list(actor_p.values()), list(grads.values()), adam[1])
-        info = _losses_info(critic_loss, actor_loss, q, log_prob, alpha)
-        if self.learn_alpha:
-
-            def alpha_loss_fn(p):
-                return -(p["log_alpha"] * (log_prob.detach() + self.target_entropy)).mean(), ()
-
-            grads, alpha_loss, _ = fused.value_and_grads(
-                alpha_loss_fn, {"log_alpha": self.log_alpha}
-            )
-            fused.adam_([self.log_alpha], [grads["log_alpha"]], adam[2])
-            info["alpha_loss"] = alpha_loss.detach()
-        polyak_(self._target, self._online, self.tau)
-        return info
 
     def state_dict(self) -> dict:
         return {

@@ -4,19 +4,26 @@ Input: the scaled 6-D wrench w (S15) and the normalised action. Twin MLPs with s
 MAX over the twins is the risk everywhere (Bellman target, gate and, by default, the recovery loss:
 agent.recovery_risk_reduce, D-SAFE-2), as Recovery RL does. Target: c + mask * gamma_risk *
 max_k Q'_k(w', a'), a' ~ task policy on the FULL scaled s' (9-D), so batches carry obs/next_obs
-of the task policy and the critic reads their first `wrench_dim` dims. With `compile_after` set
-(D-PERF-1) `srlvic.agents.update_risk` runs `_update_fused`, the same step in functional form, in
-one compiled graph with the recovery step.
+of the task policy and the critic reads their first `wrench_dim` dims. `q_risk_loss` is a pure
+function of the parameters and the batch; `SafetyCritic.step` is the one Q_risk step, run eager
+or, with `compile_after` set (D-PERF-1), in one compiled graph with the recovery step
+(`srlvic.agents.update_risk`).
 """
 
 from __future__ import annotations
 
 import torch
 from torch import Tensor
+from torch.func import functional_call
 
-import srlvic.agents.fused as fused
+import srlvic.agents.gradient as gradient
 from srlvic.agents.networks import TwinQ, polyak_
-from srlvic.agents.sac import _adam
+
+
+def q_risk_loss(params, q_risk: TwinQ, wrench, act, target) -> tuple[Tensor, Tensor]:
+    """MSE(Q1, target) + MSE(Q2, target): both twins at (w, a); aux Q_risk (2, B)."""
+    q = functional_call(q_risk, params, (wrench, act))
+    return (q - target).pow(2).mean(1).sum(), q
 
 
 class SafetyCritic:
@@ -40,7 +47,7 @@ class SafetyCritic:
         self.q_risk_target = TwinQ(wrench_dim, act_dim, hidden, head="sigmoid")
         self.q_risk_target.load_state_dict(self.q_risk.state_dict())
         self.q_risk_target.requires_grad_(False)
-        self.opt = _adam(self.q_risk.parameters(), lr)
+        self.opt = gradient.adam(self.q_risk.parameters(), lr)
         self._online = list(self.q_risk.parameters())
         self._target = list(self.q_risk_target.parameters())
         self.compile_after = compile_after  # D-PERF-1: None = eager only
@@ -59,20 +66,25 @@ class SafetyCritic:
         return self.q_risk.frozen_select(wrench, act, reduce=reduce)
 
     def update(self, batch: dict[str, Tensor], task_policy) -> dict[str, Tensor]:
-        """One Q_risk step. batch: obs, act, cost, next_obs, mask (obs 9-D scaled, act executed)."""
+        """One eager Q_risk step, a' ~ `task_policy.sample`. batch: obs, act, cost, next_obs, mask
+        (obs 9-D scaled, act executed)."""
+        with torch.no_grad():
+            next_act, _ = task_policy.sample(batch["next_obs"])
+        return self.step(batch, next_act, self.opt)
+
+    def step(self, batch: dict[str, Tensor], next_act: Tensor, opt) -> dict[str, Tensor]:
+        """The Q_risk step, eager or traced into one graph, for given a' (`opt`: `self.opt` or
+        its `gradient.AdamState`)."""
         obs, act, cost, next_obs, mask = (
             batch[k] for k in ("obs", "act", "cost", "next_obs", "mask")
         )
         with torch.no_grad():
-            next_act, _ = task_policy.sample(next_obs)
             target = self._bellman_target(cost, next_obs, mask, next_act)
-        q = self.q_risk(obs[:, : self.wrench_dim], act)  # (2, B)
-        loss = (q - target).pow(2).mean(1).sum()  # MSE(Q1, target) + MSE(Q2, target)
-        self.opt.zero_grad(set_to_none=True)
-        loss.backward()
-        self.opt.step()
+        wrench = obs[:, : self.wrench_dim]
+        loss, q = gradient.step(opt, lambda p: q_risk_loss(p, self.q_risk, wrench, act, target),
+                                gradient.params_of(self.q_risk))
         polyak_(self._target, self._online, self.tau_risk)
-        return {"q_risk_loss": loss.detach(), "q_risk": q.detach().max(0).values.mean()}
+        return {"q_risk_loss": loss, "q_risk": q.detach().max(0).values.mean()}
 
     def _bellman_target(self, cost, next_obs, mask, next_act) -> Tensor:
         """c + mask * gamma_risk * max_k Q'_risk_k(w', a'); call without autograd."""
@@ -80,25 +92,6 @@ class SafetyCritic:
             self.q_risk_target.no_grad(next_obs[:, : self.wrench_dim], next_act).max(0).values
         )
         return cost + mask * self.gamma_risk * next_risk
-
-    def _update_fused(
-        self, batch: dict[str, Tensor], next_act: Tensor, adam: fused.AdamArgs
-    ) -> dict[str, Tensor]:
-        """`update` in functional form for `torch.compile` (a' given; `adam` of `self.opt`)."""
-        obs, act = batch["obs"], batch["act"]
-        with torch.no_grad():
-            target = self._bellman_target(batch["cost"], batch["next_obs"], batch["mask"],
-                                          next_act)
-
-        def loss_fn(p):  # MSE(Q1, target) + MSE(Q2, target)
-            q = torch.func.functional_call(self.q_risk, p, (obs[:, : self.wrench_dim], act))
-            return (q - target).pow(2).mean(1).sum(), q
-
-        params = fused.params_of(self.q_risk)
-        grads, loss, q = fused.value_and_grads(loss_fn, params)
-        fused.adam_(list(params.values()), list(grads.values()), adam)
-        polyak_(self._target, self._online, self.tau_risk)
-        return {"q_risk_loss": loss.detach(), "q_risk": q.detach().max(0).values.mean()}
 
     def state_dict(self) -> dict:
         return {

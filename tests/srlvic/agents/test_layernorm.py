@@ -12,7 +12,7 @@ from torch import nn
 from experiments.base import agent_config
 from srlvic.agents import build
 from srlvic.agents.networks import GaussianActor, TwinQ
-from tests.srlvic.agents.test_fused import _batches, _flat
+from tests.srlvic.agents.test_compiled import _batches, _flat
 
 OBS, ACT, B, H = 9, 4, 6, 8
 
