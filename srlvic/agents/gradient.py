@@ -2,10 +2,11 @@
 D-PERF-3).
 
 Each update is written once, as functions of the learner's state: its losses are pure functions of
-the parameters, the batch and the sampling noise, returning (loss, aux), and `step(opt, loss_fn,
-params)` minimises one of them by one Adam step. The update runs eager (`agent.compile = False`,
-and the first `agent.compile_after` updates) or as one `torch.compile` graph (`compiled_function`);
-what `step` does then depends only on what the update was handed as its optimiser:
+the network (at its parameters), the batch and the sampling noise, returning (loss, aux), and
+`step(opt, loss_fn, net)` minimises one of them by one Adam step of the network's parameters. The
+update runs eager (`agent.compile = False`, and the first `agent.compile_after` updates) or as one
+`torch.compile` graph (`compiled_function`); what `step` does then depends only on what the update
+was handed as its optimiser:
 
 - eager: the `torch.optim.Adam` itself; autograd `backward()` and `Adam.step()`.
 - in the graph: `adam_state(opt)`, the same optimiser's state tensors and hyper-parameters;
@@ -26,7 +27,7 @@ from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import torch
-from torch import Tensor
+from torch import Tensor, nn
 from torch.optim.adam import adam as adam_arithmetic
 
 
@@ -56,17 +57,28 @@ def adam(params, lr: float) -> torch.optim.Adam:
         return torch.optim.Adam(params, lr=lr)
 
 
-def step(opt: Optimiser, loss_fn: Callable, params: dict[str, Tensor]) -> tuple[Tensor, Any]:
-    """Minimise `loss_fn(params) -> (loss, aux)` by one Adam step of `params` (the optimiser's
-    parameters, in its order); returns the detached loss and aux."""
+def step(opt: Optimiser, loss_fn: Callable, net: nn.Module | Tensor) -> tuple[Tensor, Any]:
+    """Minimise `loss_fn(net) -> (loss, aux)` by one Adam step of the parameters of `net` (a
+    module, or one parameter tensor such as log_alpha); returns the detached loss and aux.
+
+    Eager `loss_fn` gets `net` itself; in the graph it gets `net` as a function of the parameters
+    that torch.func differentiates (`torch.func.functional_call`: no `.grad` fields, no autograd
+    engine call, so it compiles). The same loss code serves both."""
     if isinstance(opt, torch.optim.Optimizer):
-        loss, aux = loss_fn(params)
+        loss, aux = loss_fn(net)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
-    else:  # torch.func: no `.grad` fields, no autograd engine call, so it compiles
-        grads, (loss, aux) = torch.func.grad_and_value(loss_fn, has_aux=True)(params)
-        _adam_step(list(params.values()), list(grads.values()), opt)
+        return loss.detach(), aux
+    if isinstance(net, nn.Module):
+        params = dict(net.named_parameters())
+
+        def loss_of(p):
+            return loss_fn(lambda *inputs: torch.func.functional_call(net, p, inputs))
+    else:
+        params, loss_of = {"": net}, lambda p: loss_fn(p[""])
+    grads, (loss, aux) = torch.func.grad_and_value(loss_of, has_aux=True)(params)
+    _adam_step(list(params.values()), list(grads.values()), opt)
     return loss.detach(), aux
 
 
@@ -90,10 +102,6 @@ def _adam_step(params: list[Tensor], grads: list[Tensor], state: AdamState) -> N
         eps=state.eps,
         maximize=False,
     )
-
-
-def params_of(module: torch.nn.Module) -> dict[str, Tensor]:
-    return dict(module.named_parameters())
 
 
 def use_compiled(compile_after: int | None, opt: torch.optim.Optimizer) -> bool:

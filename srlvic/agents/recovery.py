@@ -13,7 +13,8 @@ Two options of the loss (D-SAFE-1, D-SAFE-2):
   executed action, zero in a coordinate that the clamp holds at the bound.
 - `risk_reduce` 'max' (Recovery RL), 'mean' or 'min' over the twin heads.
 
-`recovery_loss` is a pure function of the parameters, the wrenches and the sampling noise;
+`recovery_loss` is a pure function of the policy net (at its parameters), the wrenches and the
+sampling noise;
 `RecoveryPolicy.step` is the one update, run eager or in the compiled graph of
 `srlvic.agents.update_risk` (`agent.compile`, D-PERF-1).
 """
@@ -25,7 +26,6 @@ import math
 import numpy as np
 import torch
 from torch import Tensor, nn
-from torch.func import functional_call
 
 import srlvic.agents.gradient as gradient
 from srlvic.agents.networks import linear
@@ -52,10 +52,10 @@ class RecoveryMLP(nn.Module):
         return torch.tanh(self.net(wrench)), self.log_std.clamp(min=LOG_STD_MIN)
 
 
-def recovery_loss(params, recovery, safety_critic, wrench: Tensor, noise: Tensor):
+def recovery_loss(policy, recovery, safety_critic, wrench: Tensor, noise: Tensor):
     """`recovery.loss` of the reparameterised sample a~ = tanh mean + std * noise of the policy
-    net at `params`, Q_risk frozen; no aux."""
-    mean, log_std = functional_call(recovery.policy, params, (wrench,))
+    net `policy` (at its parameters), Q_risk frozen; no aux."""
+    mean, log_std = policy(wrench)
     return recovery.loss(safety_critic, wrench, mean + log_std.exp() * noise), ()
 
 
@@ -111,8 +111,8 @@ class RecoveryPolicy:
         """The recovery step, eager or traced into one graph, for given sampling noise (`opt`:
         `self.opt` or its `gradient.AdamState`)."""
         wrench = batch["obs"][:, : safety_critic.wrench_dim]
-        loss, _ = gradient.step(opt, lambda p: recovery_loss(p, self, safety_critic, wrench, noise),
-                                gradient.params_of(self.policy))
+        loss, _ = gradient.step(
+            opt, lambda net: recovery_loss(net, self, safety_critic, wrench, noise), self.policy)
         return {"recovery_loss": loss, "recovery_std": self.policy.log_std.detach().exp().mean()}
 
     def state_dict(self) -> dict:

@@ -3,9 +3,9 @@
 Twin critics with a Polyak target, tanh-Gaussian actor, fixed or learned temperature, as Recovery
 RL's SAC (pranz24) but without its quirks: the actor loss runs after the critic step through a
 frozen critic (no critic gradients built), no `.item()` in the update. The three losses are pure
-functions of the parameters, the batch and the sampling noise; `SAC._update` is the one update,
-run eager or, with `compile_after` set (`agent.compile`, D-PERF-1), as one compiled graph
-(`agents/gradient.py`).
+functions of the networks (at their parameters), the batch and the sampling noise; `SAC._update` is
+the one update, run eager or, with `compile_after` set (`agent.compile`, D-PERF-1), as one compiled
+graph (`agents/gradient.py`).
 """
 
 from __future__ import annotations
@@ -13,29 +13,28 @@ from __future__ import annotations
 import numpy as np
 import torch
 from torch import Tensor
-from torch.func import functional_call
 
 import srlvic.agents.gradient as gradient
 from srlvic.agents.networks import GaussianActor, TwinQ, polyak_, squashed_sample
 
 
-def critic_loss(params, critic: TwinQ, obs, act, y) -> tuple[Tensor, Tensor]:
+def critic_loss(critic, obs, act, y) -> tuple[Tensor, Tensor]:
     """MSE(Q1, y) + MSE(Q2, y): both twins at (s, a) against the Bellman target y; aux Q (2, B)."""
-    q = functional_call(critic, params, (obs, act))
+    q = critic(obs, act)
     return (q - y).pow(2).mean(1).sum(), q
 
 
-def actor_loss(params, actor: GaussianActor, critic: TwinQ, obs, noise, alpha):
+def actor_loss(actor, critic: TwinQ, obs, noise, alpha) -> tuple[Tensor, Tensor]:
     """mean(alpha log pi(a~|s) - min_k Q_k(s, a~)), a~ = tanh(mean + std * noise), through the
     critic frozen (detached weights: no critic gradients); aux log pi(a~|s)."""
-    pi_act, log_prob = squashed_sample(*functional_call(actor, params, (obs,)), noise)
+    pi_act, log_prob = squashed_sample(*actor(obs), noise)
     pi_q = critic.frozen_select(obs, pi_act, reduce="min")
     return (alpha * log_prob - pi_q).mean(), log_prob
 
 
-def alpha_loss(params, log_prob: Tensor, target_entropy: float) -> tuple[Tensor, tuple]:
+def alpha_loss(log_alpha, log_prob: Tensor, target_entropy: float) -> tuple[Tensor, tuple]:
     """Temperature: -mean(log_alpha * (log pi + target_entropy)), log pi held constant; no aux."""
-    return -(params["log_alpha"] * (log_prob.detach() + target_entropy)).mean(), ()
+    return -(log_alpha * (log_prob.detach() + target_entropy)).mean(), ()
 
 
 class SAC:
@@ -117,12 +116,11 @@ class SAC:
         with torch.no_grad():
             next_act, next_log_prob = squashed_sample(*self.actor(next_obs), noise_next)
             y = self._bellman_target(rew, next_obs, mask, next_act, next_log_prob, alpha)
-        c_loss, q = gradient.step(opts[0], lambda p: critic_loss(p, self.critic, obs, act, y),
-                                  gradient.params_of(self.critic))
+        c_loss, q = gradient.step(opts[0], lambda q_fn: critic_loss(q_fn, obs, act, y),
+                                  self.critic)
         # The actor through the just-updated critic, the temperature on the actor's log pi.
         a_loss, log_prob = gradient.step(
-            opts[1], lambda p: actor_loss(p, self.actor, self.critic, obs, noise_pi, alpha),
-            gradient.params_of(self.actor))
+            opts[1], lambda pi: actor_loss(pi, self.critic, obs, noise_pi, alpha), self.actor)
         info = {
             "critic_loss": c_loss,
             "actor_loss": a_loss,
@@ -132,8 +130,7 @@ class SAC:
         }
         if self.learn_alpha:
             info["alpha_loss"], _ = gradient.step(
-                opts[2], lambda p: alpha_loss(p, log_prob, self.target_entropy),
-                {"log_alpha": self.log_alpha})
+                opts[2], lambda la: alpha_loss(la, log_prob, self.target_entropy), self.log_alpha)
         polyak_(self._target, self._online, self.tau)
         return info
 

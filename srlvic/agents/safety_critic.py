@@ -2,11 +2,11 @@
 
 Input: the scaled 6-D wrench w (S15) and the normalised action. Twin MLPs with sigmoid heads; the
 MAX over the twins is the risk everywhere (Bellman target, gate and, by default, the recovery loss:
-agent.recovery_risk_reduce, D-SAFE-2), as Recovery RL does. Target: c + mask * gamma_risk *
-max_k Q'_k(w', a'), a' ~ task policy on the FULL scaled s' (9-D), so batches carry obs/next_obs
-of the task policy and the critic reads their first `wrench_dim` dims. `q_risk_loss` is a pure
-function of the parameters and the batch; `SafetyCritic.step` is the one Q_risk step, run eager
-or, with `compile_after` set (D-PERF-1), in one compiled graph with the recovery step
+agent.recovery_risk_reduce, D-SAFE-2), as Recovery RL does. Target: c + mask * gamma_risk * max_k
+Q'_k(w', a'), a' ~ task policy on the FULL scaled s' (9-D), so batches carry obs/next_obs of the
+task policy and the critic reads their first `wrench_dim` dims. `q_risk_loss` is a pure function of
+the net (at its parameters) and the batch; `SafetyCritic.step` is the one Q_risk step, run eager or,
+with `compile_after` set (D-PERF-1), in one compiled graph with the recovery step
 (`srlvic.agents.update_risk`).
 """
 
@@ -14,15 +14,14 @@ from __future__ import annotations
 
 import torch
 from torch import Tensor
-from torch.func import functional_call
 
 import srlvic.agents.gradient as gradient
 from srlvic.agents.networks import TwinQ, polyak_
 
 
-def q_risk_loss(params, q_risk: TwinQ, wrench, act, target) -> tuple[Tensor, Tensor]:
+def q_risk_loss(q_risk, wrench, act, target) -> tuple[Tensor, Tensor]:
     """MSE(Q1, target) + MSE(Q2, target): both twins at (w, a); aux Q_risk (2, B)."""
-    q = functional_call(q_risk, params, (wrench, act))
+    q = q_risk(wrench, act)
     return (q - target).pow(2).mean(1).sum(), q
 
 
@@ -81,8 +80,8 @@ class SafetyCritic:
         with torch.no_grad():
             target = self._bellman_target(cost, next_obs, mask, next_act)
         wrench = obs[:, : self.wrench_dim]
-        loss, q = gradient.step(opt, lambda p: q_risk_loss(p, self.q_risk, wrench, act, target),
-                                gradient.params_of(self.q_risk))
+        loss, q = gradient.step(opt, lambda q_fn: q_risk_loss(q_fn, wrench, act, target),
+                                self.q_risk)
         polyak_(self._target, self._online, self.tau_risk)
         return {"q_risk_loss": loss, "q_risk": q.detach().max(0).values.mean()}
 

@@ -1,7 +1,10 @@
 """agent.compile (D-PERF-1): the compiled update path computes the eager path's updates.
 
-Real torch training on both paths from one seed and one batch sequence; the compiled path may
-differ only by float rounding (inductor reorders the elementwise arithmetic). The compiled agents
+Both paths run the same update functions and differ only in `gradient.step` (D-PERF-3: autograd
+and `Adam.step()`, or torch.func and the functional Adam on the same state); a divergence there
+fails this test (`scripts/mutation_check.py --only=compiled-adam-betas`). Real torch training on
+both paths from one seed and one batch sequence; the compiled path may differ only by float
+rounding (inductor reorders the elementwise arithmetic). The compiled agents
 run COMPILE_AFTER eager updates first, so the switch is tested too. Slow: the first compiled call
 compiles each graph (tens of seconds on a loaded 2-core machine).
 """
