@@ -212,7 +212,7 @@ def agent_config() -> ml_collections.ConfigDict:
     a.gate_fallback_step = 0.3
     a.torch_threads = 1
     # D-PERF-1: run every learner update (SAC; Q_risk + recovery) as one torch.compile graph
-    # (srlvic/agents/fused.py) once the learner has made `compile_after` eager updates, so a run
+    # (srlvic/agents/gradient.py) once the learner has made `compile_after` eager updates, so a run
     # too short to repay the one-off compile (smoke runs, tests) never pays it. Numbers in
     # docs/benchmarks.md. False = the eager updates only.
     a.compile = True
