@@ -44,3 +44,17 @@ def test_demo_keys_in_the_hash_only_when_used():
     demo.offline.demo_episodes = 5
     assert set(offline.DEMO_COLLECTION_KEYS) <= set(offline.collection_config(demo)["offline"])
     assert offline.collection_hash(demo) != h0
+
+
+def test_demonstration_starts_do_not_key_the_offline_data():
+    """D-START-2 shapes only the training env's starts: a config with them, or written before
+    their keys existed, finds the same cached dataset."""
+    base = srl_vic.get_config("quick")
+    h0 = offline.collection_hash(base)
+    lead = srl_vic.get_config("quick")
+    lead.task.demo_start_fraction, lead.task.demo_start_actions = 0.5, 30
+    assert offline.collection_hash(lead) == h0
+    old = srl_vic.get_config("quick")
+    for k in ("demo_start_fraction", "demo_start_actions", "demo_start_k", "demo_start_dp"):
+        del old.task[k]
+    assert offline.collection_hash(old) == h0
