@@ -1,6 +1,6 @@
 """MazeEnv: the RL-facing, gym-style wrapper of the composer maze task (WORKSPACE.md contract).
 
-    env = MazeEnv(task_cfg, controller_cfg, seed)
+    env = MazeEnv(task_cfg, controller_cfg, seed, training=False)
     obs = env.reset(start_xy=None)                       # (9,) [Fx Fy Fz Tx Ty Tz Px Py Pz]
     obs, reward, terminated, truncated, info = env.step(action)   # action (4,) in [-1, 1]
 
@@ -141,8 +141,8 @@ class MazeEnv:
         return int(rs.randint(1, int(cfg.demo_start_actions) + 1))
 
     def _lead_in(self, actions: int) -> int:
-        """Runs `actions` moves of the centreline follower (tasks.follow) from the entrance, at the
-        normalised stiffness task.demo_start_k and moves of task.demo_start_dp: the episode then
+        """Runs `actions` moves of the centreline follower (tasks.follower) from the entrance, at
+        the normalised stiffness task.demo_start_k and moves of task.demo_start_dp: the episode then
         starts where the follower got to, the balls where it pushed them. A lead-in that ends the
         episode (violation, goal, entrance) is dropped for a plain start. Returns the actions run.
         """
