@@ -175,6 +175,12 @@ def audit_figures(rows: pd.DataFrame, eps: float) -> dict[str, Any]:
         r = rows[rows["kind"] == kind]
         flat[f"{kind}_violates"] = _share(r["violation"])
     g = rows[rows["kind"] == "gate"]
+    # What the gate executes instead of the task action, in contact (D-SAFE-9 acts here).
+    gr = g[(g["gate_choice"] != "task") & (g["f_before"] >= IN_CONTACT_N)]
+    flat["gate_recovery_in_contact"] = len(gr)
+    flat["gate_recovery_relieves"] = _share(gr["relieves"])
+    flat["gate_recovery_violates"] = _share(gr["violation"])
+    flat["gate_recovery_into_contact"] = _share(gr["into_contact"])
     flat["gate_recovery_share"] = _share(g["gate_choice"] != "task")
     flat["gate_fallback_share"] = _share(g["gate_choice"] == "fallback")
     rs = rows[(rows["source"] == "records") & (rows["kind"] == "recorded")]

@@ -211,6 +211,9 @@ def agent_config() -> ml_collections.ConfigDict:
     # D-SAFE-2: reduction over the twin Q_risk heads in the recovery loss: 'max' (Recovery RL),
     # 'mean' or 'min' (the gate and the Bellman target keep the max).
     a.recovery_risk_reduce = "max"
+    # D-SAFE-8: weight of the recovery loss's into-contact term, relu(-dP_hat . F_hat) in states
+    # with |F_xy| >= 1 N: a tie-breaker toward moves that relieve a contact (0 = Recovery RL).
+    a.recovery_relief = 0.0
     # D-SAFE-3: re-check the recovery action with the critic (False = Recovery RL's single check);
     # above eps_risk the gate executes the fallback: 'least_risky' of gate_candidates actions
     # (recovery, task, hold, moves of gate_fallback_step at k_min) or 'along_force' (a move of
@@ -219,6 +222,9 @@ def agent_config() -> ml_collections.ConfigDict:
     a.gate_fallback = "least_risky"
     a.gate_candidates = 16
     a.gate_fallback_step = 0.3
+    # D-SAFE-9: in contact (|F_xy| >= 1 N) the gate takes out of the recovery (or fallback) action
+    # the part of its move that points into the measured force (False = Recovery RL).
+    a.gate_relieve = False
     a.torch_threads = 1
     # D-PERF-1: run every learner update (SAC; Q_risk + recovery) as one torch.compile graph
     # (srlvic/agents/gradient.py) once the learner has made `compile_after` eager updates, so a run

@@ -1,4 +1,4 @@
-"""The config rules of the safety-layer options (D-SAFE-1..4), part of `config_checks.RULES`.
+"""The config rules of the safety-layer options (D-SAFE-1..4, 8, 9), part of `config_checks.RULES`.
 
 Kept in a module of their own so that config_checks stays within the module size limit; like
 config_checks it imports nothing from srlvic. `cross_checks(flat, fail)` relates them to the task
@@ -32,7 +32,10 @@ def _forces(v: Any) -> str | None:
 RULES = {
     "agent.recovery_loss_action": _choice("raw", "executed"),
     "agent.recovery_risk_reduce": _choice("max", "mean", "min"),
+    "agent.recovery_relief": lambda v: None if _number(v) and v >= 0
+    else "must be a number >= 0 (0 = Recovery RL's loss, no relief term)",
     "agent.gate_recheck": lambda v: None if isinstance(v, bool) else "must be True or False",
+    "agent.gate_relieve": lambda v: None if isinstance(v, bool) else "must be True or False",
     "agent.gate_fallback": _choice("least_risky", "along_force"),
     "agent.gate_candidates": lambda v: None if isinstance(v, int) and not isinstance(v, bool)
     and v >= 2 else "must be an integer >= 2 (the recovery and the task action at least)",

@@ -16,6 +16,12 @@ fallback `agent.gate_fallback` instead:
 - 'along_force': a move of size `agent.gate_fallback_step` at k_min along the measured contact
   force (the force the environment exerts on the peg points away from the contact), holding
   still when the measured force is zero.
+Relief (D-SAFE-9, `agent.gate_relieve`; off = Recovery RL): in contact (|F_xy| at least 1 N,
+the audit's definition), the gate takes out of the action it hands out instead of the task's
+(recovery or fallback) the part of its move that points into the measured force:
+dP <- dP - min(0, dP . F_hat) F_hat, stiffness unchanged. A move along the wall or away from it
+passes as it is; one into the wall keeps only its part along the wall. The recovery policy still
+chooses; the gate keeps it from pressing.
 `RiskGate.last` names what the last call executed: 'task', 'recovery' or 'fallback'.
 
 `PassThroughGate` (Std_RL-VIC, S24) always executes the task action. Given a safety critic it still
@@ -30,6 +36,8 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
+from srlvic.agents.recovery import IN_CONTACT_N
+
 FALLBACKS = ("least_risky", "along_force")
 
 
@@ -40,6 +48,8 @@ class GateOptions(NamedTuple):
     fallback: str = "least_risky"
     candidates: int = 16
     step: float = 0.3
+    relieve: bool = False  # D-SAFE-9
+    contact_scaled: float = 0.1  # the contact threshold in scaled units: 1 N / force_scale
 
 
 def gate_options(agent_cfg) -> GateOptions:
@@ -50,6 +60,8 @@ def gate_options(agent_cfg) -> GateOptions:
         fallback=str(agent_cfg.get("gate_fallback", d.fallback)),
         candidates=int(agent_cfg.get("gate_candidates", d.candidates)),
         step=float(agent_cfg.get("gate_fallback_step", d.step)),
+        relieve=bool(agent_cfg.get("gate_relieve", d.relieve)),
+        contact_scaled=IN_CONTACT_N / float(agent_cfg.get("force_scale", 10.0)),
     )
 
 
@@ -84,6 +96,22 @@ def along_force(force_xy: np.ndarray, step: float) -> np.ndarray:
     return np.array([-1.0, -1.0, step * d[0], step * d[1]])
 
 
+def relieve(action: np.ndarray, force_xy: np.ndarray, contact_scaled: float) -> np.ndarray:
+    """D-SAFE-9: `action` with the part of its move against the unit force taken out, when
+    |force_xy| >= contact_scaled (scaled units); else `action` as it is."""
+    f = np.asarray(force_xy, dtype=np.float64)
+    norm = float(np.hypot(f[0], f[1]))
+    if norm < contact_scaled:
+        return action
+    unit = f / norm
+    along = float(action[2] * unit[0] + action[3] * unit[1])
+    if along >= 0.0:
+        return action
+    out = np.array(action, dtype=np.float64)
+    out[2:4] -= along * unit
+    return out
+
+
 class RiskGate:
     def __init__(self, safety_critic, recovery_policy, eps_risk: float,
                  options: GateOptions | None = None):
@@ -113,6 +141,9 @@ class RiskGate:
         self.last = "recovery"
         if self.options.recheck:
             a_rec = self._recheck(wrench, a_task, a_rec)
+        if self.options.relieve:
+            # The scaled wrench's force entries share one scale, so their direction is the force's.
+            a_rec = relieve(a_rec, wrench[:2], self.options.contact_scaled)
         return a_rec, True, risk
 
     def _recheck(self, wrench: np.ndarray, a_task: np.ndarray, a_rec: np.ndarray) -> np.ndarray:

@@ -268,8 +268,10 @@ def _config_flat(config) -> dict[str, Any]:
     return {"name": str(config.name), "seed": int(config.seed),
             "recovery_loss_action": a.get("recovery_loss_action", "raw"),
             "recovery_risk_reduce": a.get("recovery_risk_reduce", "max"),
+            "recovery_relief": float(a.get("recovery_relief", 0.0)),
             "gate_recheck": bool(a.get("gate_recheck", False)),
             "gate_fallback": a.get("gate_fallback", "least_risky"),
+            "gate_relieve": bool(a.get("gate_relieve", False)),
             "contact_starts": float(o.get("contact_starts", 0.0)),
             "ball_starts": float(o.get("ball_starts", 0.0)),
             "pretrain_updates": int(o.pretrain_updates)}

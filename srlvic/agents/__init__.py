@@ -84,6 +84,9 @@ def build(agent_cfg, *, obs_dim: int, wrench_dim: int, act_dim: int, seed: int) 
         # D-SAFE-1/2; configs written before these keys existed ran Recovery RL's loss.
         loss_action=agent_cfg.get("recovery_loss_action", "raw"),
         risk_reduce=agent_cfg.get("recovery_risk_reduce", "max"),
+        # D-SAFE-8; configs written before the key existed had no relief term.
+        relief=float(agent_cfg.get("recovery_relief", 0.0)),
+        force_scale=agent_cfg.force_scale,
     )
     return Agents(task_policy, safety_critic, recovery_policy)
 

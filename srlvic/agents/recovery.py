@@ -13,6 +13,13 @@ Two options of the loss (D-SAFE-1, D-SAFE-2):
   executed action, zero in a coordinate that the clamp holds at the bound.
 - `risk_reduce` 'max' (Recovery RL), 'mean' or 'min' over the twin heads.
 
+A third option, D-SAFE-8 (`relief`, default 0 = Recovery RL): the loss adds `relief` times the
+share of the move that points into the contact, relu(-dP_hat . F_hat), in states in contact
+(|F_xy| >= IN_CONTACT_N), with F the measured force on the peg (it points away from the contact)
+and dP_hat the move in normalised units. Many actions are equally safe in contact (a move at k_min
+into a wall holds at most k_min x dp_max = 9 N), so the risk alone leaves the recovery free to keep
+pressing; the term breaks that tie toward moves that relieve the contact.
+
 `recovery_loss` is a pure function of the policy net (at its parameters), the wrenches and the
 sampling noise;
 `RecoveryPolicy.step` is the one update, run eager or in the compiled graph of
@@ -34,6 +41,18 @@ from srlvic.agents.networks import linear
 LOG_STD_MIN = math.log(1e-6)
 LOSS_ACTIONS = ("raw", "executed")  # D-SAFE-1
 RISK_REDUCTIONS = ("max", "mean", "min")  # D-SAFE-2
+# In contact: |F| at least this (N), the audit's definition (analysis.safety.IN_CONTACT_N).
+IN_CONTACT_N = 1.0
+
+
+def into_contact(wrench: Tensor, act: Tensor, contact_scaled: float) -> Tensor:
+    """Per row, relu(-dP . F_hat) of the normalised move act[:, 2:4] against the unit measured
+    force in the plane, in rows with |F_xy| >= contact_scaled (scaled units), else 0 (D-SAFE-8)."""
+    force = wrench[:, :2]
+    norm = torch.linalg.vector_norm(force, dim=1, keepdim=True)
+    unit = force / norm.clamp_min(1e-12)
+    push = torch.relu(-(act[:, 2:4] * unit).sum(dim=1))
+    return push * (norm[:, 0] >= contact_scaled).to(push.dtype)
 
 
 class RecoveryMLP(nn.Module):
@@ -72,11 +91,16 @@ class RecoveryPolicy:
         seed: int,
         loss_action: str = "raw",
         risk_reduce: str = "max",
+        relief: float = 0.0,
+        force_scale: float = 1.0,
     ):
         if loss_action not in LOSS_ACTIONS or risk_reduce not in RISK_REDUCTIONS:
             raise ValueError(f"loss_action must be one of {LOSS_ACTIONS} and risk_reduce one of "
                              f"{RISK_REDUCTIONS}, got {loss_action!r}, {risk_reduce!r}")
         self.loss_action, self.risk_reduce = loss_action, risk_reduce
+        # D-SAFE-8: the weight of the into-contact term, and the contact threshold in the
+        # scaled wrench's units (obs / force_scale, S19).
+        self.relief, self.contact_scaled = float(relief), IN_CONTACT_N / float(force_scale)
         with torch.random.fork_rng():
             torch.manual_seed(seed)
             self.policy = RecoveryMLP(wrench_dim, act_dim, hidden, init_std)
@@ -97,9 +121,13 @@ class RecoveryPolicy:
         return np.clip(a[0].numpy().astype(np.float64), -1.0, 1.0)
 
     def loss(self, safety_critic, wrench: Tensor, sample: Tensor) -> Tensor:
-        """mean_b reduce_k Q_risk_k(w_b, a_b), a_b = the sample as `loss_action` says."""
+        """mean_b reduce_k Q_risk_k(w_b, a_b), a_b = the sample as `loss_action` says, plus
+        `relief` x mean_b into_contact(w_b, a_b) when relief > 0 (D-SAFE-8)."""
         act = sample.clamp(-1.0, 1.0) if self.loss_action == "executed" else sample
-        return safety_critic.frozen_risk(wrench, act, self.risk_reduce).mean()
+        risk = safety_critic.frozen_risk(wrench, act, self.risk_reduce).mean()
+        if self.relief == 0.0:
+            return risk
+        return risk + self.relief * into_contact(wrench, act, self.contact_scaled).mean()
 
     def update(self, batch: dict[str, Tensor], safety_critic) -> dict[str, Tensor]:
         """One eager step on `loss` (by default mean_b max_k Q_risk_k(w_b, a~_b)), Q_risk frozen.

@@ -158,3 +158,56 @@ def test_gate_options_of_a_config():
     assert gate_options(a) == GateOptions()
     with pytest.raises(ValueError, match="fallback"):
         RiskGate(StubCritic(0.1), StubRecovery(), 0.7, GateOptions(fallback="nearest"))
+
+
+# -- D-SAFE-9: the gate's relief ---------------------------------------------------------------
+def test_relieve_takes_out_the_move_into_the_force_only():
+    from srlvic.gate import relieve
+
+    f = np.array([0.0, 0.5])  # scaled: 5 N on the peg along +y (the contact is on its -y side)
+    into = np.array([0.3, -0.2, 0.4, -0.6])
+    np.testing.assert_allclose(relieve(into, f, 0.1), [0.3, -0.2, 0.4, 0.0])  # along the wall kept
+    away = np.array([0.3, -0.2, 0.4, 0.6])
+    assert relieve(away, f, 0.1) is away
+    assert relieve(into, np.array([0.0, 0.05]), 0.1) is into  # 0.5 N: not in contact
+    angled = relieve(np.array([1.0, 1.0, -1.0, 0.0]), np.array([0.3, 0.4]), 0.1)
+    assert abs(angled[2] * 0.6 + angled[3] * 0.8) < 1e-12 and angled[:2].tolist() == [1.0, 1.0]
+
+
+def test_gate_relieves_only_what_it_hands_out_instead_of_the_task_action():
+    from srlvic.gate import GateOptions
+
+    obs = np.zeros(9, dtype=np.float32)
+    obs[0] = -0.5  # 5 N along -x; the stub recovery's move (0.1, -0.1) points into it
+    on = RiskGate(StubCritic(0.9), StubRecovery(), 0.7, GateOptions(relieve=True))
+    a, recovered, _ = on.select(obs, A_TASK, deterministic=True)
+    assert recovered and np.allclose(a, [0.5, -0.5, 0.0, -0.1])
+    off = RiskGate(StubCritic(0.9), StubRecovery(), 0.7, GateOptions())
+    assert np.allclose(off.select(obs, A_TASK, True)[0], StubRecovery().act(None, True))
+    task = np.array([0.0, 0.0, 1.0, 0.0])  # into the contact too, but passed by the critic
+    assert np.array_equal(RiskGate(StubCritic(0.1), StubRecovery(), 0.7, GateOptions(
+        relieve=True)).select(obs, task, True)[0], task)
+
+
+def test_a_relieved_push_into_a_wall_lets_the_force_fall_in_the_simulator():
+    """Real physics: the peg pressed into a wall at 10 N; a k_max push further into it holds
+    the force, the same push relieved by the gate lets it fall."""
+    from experiments import srl_vic
+    from srlvic import rollout
+    from srlvic.gate import relieve
+    from tasks import scripted_moves, snapshot
+
+    config = srl_vic.get_config("smoke")
+    env = rollout.make_env(config, seed=0)
+    site = scripted_moves.contact_sites(env)[0]
+    env.reset(start_xy=lambda lay: site.point(lay, 0.5))
+    obs, f, _ = scripted_moves.press(env, site.direction, 10.0)
+    assert obs is not None and f > 5.0
+    fx, fy = float(obs[0]), float(obs[1])
+    unit = np.array([fx, fy]) / np.hypot(fx, fy)
+    push = np.array([1.0, 1.0, -0.5 * unit[0] + 0.3 * unit[1], -0.5 * unit[1] - 0.3 * unit[0]])
+    snap = snapshot.take(env)
+    pressed = env.step(push)[0]
+    snapshot.restore(env, snap)
+    relieved = env.step(relieve(push, np.array([fx, fy]) / config.agent.force_scale, 0.1))[0]
+    assert np.hypot(*relieved[:2]) < 1.0 < f <= np.hypot(*pressed[:2]) + 5.0

@@ -92,7 +92,7 @@ def test_build_passes_the_options_and_old_configs_keep_recovery_rl():
 
 @pytest.mark.slow
 def test_compiled_update_matches_eager_with_the_options():
-    """D-PERF-1 with the D-SAFE-1/2 options: the compiled Q_risk + recovery step computes the
+    """D-PERF-1 with the D-SAFE-1/2/8 options: the compiled Q_risk + recovery step computes the
     eager one (float rounding aside)."""
     from srlvic.agents import update_risk
 
@@ -101,6 +101,7 @@ def test_compiled_update_matches_eager_with_the_options():
         cfg.hidden = cfg.risk_hidden = cfg.recovery_hidden = 16
         cfg.recovery_init_std = 2.0  # samples leave the box, where the clamp matters
         cfg.recovery_loss_action, cfg.recovery_risk_reduce = "executed", "mean"
+        cfg.recovery_relief = 0.5  # D-SAFE-8's term in the graph too
         cfg.compile, cfg.compile_after = compile, 1
         return build(cfg, obs_dim=9, wrench_dim=6, act_dim=4, seed=0)
 
