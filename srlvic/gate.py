@@ -19,7 +19,8 @@ fallback `agent.gate_fallback` instead:
 Relief (D-SAFE-9, `agent.gate_relieve`; off = Recovery RL): in contact (|F_xy| at least 1 N,
 the audit's definition), the gate takes out of the action it hands out instead of the task's
 (recovery or fallback) the part of its move that points into the measured force:
-dP <- dP - min(0, dP . F_hat) F_hat, stiffness unchanged. A move along the wall or away from it
+dP <- dP - min(0, dP . F_hat) F_hat, stiffness unchanged, then scaled back into [-1, 1] if it left
+it (scaling keeps the move's zero part into the force; clipping would not). A move along the wall or away from it
 passes as it is; one into the wall keeps only its part along the wall. The recovery policy still
 chooses; the gate keeps it from pressing.
 `RiskGate.last` names what the last call executed: 'task', 'recovery' or 'fallback'.
@@ -108,7 +109,9 @@ def relieve(action: np.ndarray, force_xy: np.ndarray, contact_scaled: float) -> 
     if along >= 0.0:
         return action
     out = np.array(action, dtype=np.float64)
-    out[2:4] -= along * unit
+    move = out[2:4] - along * unit
+    # Scaled, not clipped, back into the box: the move keeps no part into the force.
+    out[2:4] = move / max(1.0, float(np.max(np.abs(move))))
     return out
 
 

@@ -172,6 +172,9 @@ def test_relieve_takes_out_the_move_into_the_force_only():
     assert relieve(into, np.array([0.0, 0.05]), 0.1) is into  # 0.5 N: not in contact
     angled = relieve(np.array([1.0, 1.0, -1.0, 0.0]), np.array([0.3, 0.4]), 0.1)
     assert abs(angled[2] * 0.6 + angled[3] * 0.8) < 1e-12 and angled[:2].tolist() == [1.0, 1.0]
+    # A projection that leaves the box is scaled back into it, still with no part into the force.
+    big = relieve(np.array([-1.0, -1.0, 1.0, 1.0]), np.array([-0.4, 0.3]), 0.1)  # -> (0.84, 1.12)
+    np.testing.assert_allclose(big, [-1.0, -1.0, 0.84 / 1.12, 1.0])
 
 
 def test_gate_relieves_only_what_it_hands_out_instead_of_the_task_action():
