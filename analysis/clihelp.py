@@ -2,7 +2,7 @@
 name gets the nearest known ones, a missing file gets the list of those that exist.
 
 Lives in the package that imports nothing of the others, so that the analysis tools and the
-`srlvic` tools (`srlvic.cli`) share one definition (like `analysis.writable`, D-ARCH-4).
+`srlvic` tools (`srlvic.run.cli`) share one definition (like `analysis.writable`, D-ARCH-4).
 """
 
 from __future__ import annotations

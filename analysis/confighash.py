@@ -1,6 +1,6 @@
 """The canonical hash, and the trial identity hash (S36) of a config as plain JSON data, shared by
-the launcher (`srlvic.identity.config_hash`, `srlvic.offline.collection_hash`) and the analysis,
-which imports no training code.
+the launcher (`srlvic.run.identity.config_hash`, `srlvic.core.offline.collection_hash`) and the
+analysis, which imports no training code.
 
 sha256 of the JSON of the resolved config with sorted keys, separators (",", ":") and no NaN,
 without the keys that cannot act on it (`identity_view`).

@@ -21,7 +21,7 @@ Post-hoc tests of
 
 A trial whose config.json cannot be read, or whose `config_hash` does not match its `config`, is
 left out and listed in `Runs.excluded` with the reason. The hash is recomputed by
-`analysis.confighash`, the definition `srlvic.identity.config_hash` also uses
+`analysis.confighash`, the definition `srlvic.run.identity.config_hash` also uses
 (tests/srlvic/test_launch.py checks that both agree).
 """
 
@@ -189,7 +189,7 @@ def _done_problem(trial: Trial, episodes: pd.DataFrame) -> str | None:
 
 
 def config_hash(config: Any) -> str:
-    """srlvic.identity.config_hash of a config as stored in config.json (plain JSON data)."""
+    """srlvic.run.identity.config_hash of a config as stored in config.json (plain JSON data)."""
     return confighash.config_hash(config)
 
 

@@ -340,7 +340,7 @@ def build_report(runs_dir: str | Path, out_dir: str | Path, reward_quirk: bool =
 
 
 def _fail(message: str) -> None:
-    """One line on stderr, exit status 2, no traceback (as srlvic.cli.fail)."""
+    """One line on stderr, exit status 2, no traceback (as srlvic.run.cli.fail)."""
     print(f"error: {message}", file=sys.stderr)
     sys.exit(2)
 

@@ -1,7 +1,7 @@
 """The writable-directory check of every command-line tool that writes a directory (S38).
 
 Lives here, in the package that imports nothing of the others, so that `analysis.report` and the
-`srlvic` tools (`srlvic.cli`) share one definition (docs/decisions.md D-ARCH-4).
+`srlvic` tools (`srlvic.run.cli`) share one definition (docs/decisions.md D-ARCH-4).
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from experiments.base import get_config
-from srlvic import offline, rollout
+from srlvic.core import offline, rollout
 
 
 def _config(transitions: int, pool: int):

@@ -5,9 +5,9 @@
 
 Simulates `--steps` actions of the quick protocol's task (a fixed action along the channel, so the
 peg meets the wall and the force arrow shows; the simulation is not timed), then times
-`srlvic.render.render_frames` (state, overlays, text) and the MP4 write (imageio-ffmpeg, H.264),
-as `python -m srlvic.video` runs them. Reports seconds in all and milliseconds per frame, and the
-OpenGL backend chosen.
+`srlvic.tools.render.render_frames` (state, overlays, text) and the MP4 write (imageio-ffmpeg,
+H.264), as `python -m srlvic.video` runs them. Reports seconds in all and milliseconds per frame,
+and the OpenGL backend chosen.
 """
 
 from __future__ import annotations
@@ -22,14 +22,14 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from srlvic import render  # noqa: E402  (chooses MUJOCO_GL before mujoco is imported)
+from srlvic.tools import render  # noqa: E402  (chooses MUJOCO_GL before mujoco is imported)
 
 
 def simulate(config, steps: int):
     """(env, frames) of `steps` actions of a fixed action; the horizon is lifted to `steps`."""
     import numpy as np
 
-    from srlvic import trainer
+    from srlvic.core import trainer
 
     config.task.horizon = steps
     env = trainer.make_env(config, 0)
@@ -54,7 +54,7 @@ def simulate(config, steps: int):
 
 def measure(steps: int, width: int, height: int, camera: str) -> dict:
     from experiments.srl_vic import get_config
-    from srlvic.video import write_mp4
+    from srlvic.tools.video import write_mp4
 
     backend = render.choose_gl()
     config = get_config("quick")

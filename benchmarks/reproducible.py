@@ -28,7 +28,7 @@ def child(reproducible: bool, path: str, hidden: int, batch: int, calls: int) ->
     sys.path.insert(0, ROOT)
     import ml_collections
 
-    from srlvic import numerics
+    from srlvic.core import numerics
 
     agent = ml_collections.ConfigDict({"reproducible": reproducible, "torch_threads": 1})
     in_effect = numerics.prepare(agent) if reproducible else False

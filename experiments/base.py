@@ -217,7 +217,7 @@ def agent_config() -> ml_collections.ConfigDict:
     # D-SAFE-3: re-check the recovery action with the critic (False = Recovery RL's single check);
     # above eps_risk the gate executes the fallback: 'least_risky' of gate_candidates actions
     # (recovery, task, hold, moves of gate_fallback_step at k_min) or 'along_force' (a move of
-    # gate_fallback_step at k_min along the measured force). srlvic/gate.py.
+    # gate_fallback_step at k_min along the measured force). srlvic/core/gate.py.
     a.gate_recheck = False
     a.gate_fallback = "least_risky"
     a.gate_candidates = 16
@@ -239,7 +239,7 @@ def agent_config() -> ml_collections.ConfigDict:
     # D-LEARN-2: LayerNorm after each hidden layer of the task critic (TwinQ) / of the actor.
     a.critic_layernorm = False
     a.actor_layernorm = False
-    # D-REPRO-1: bitwise-stable CPU numerics (srlvic/numerics.py): torch's portable kernels
+    # D-REPRO-1: bitwise-stable CPU numerics (srlvic/core/numerics.py): torch's portable kernels
     # (ATEN_CPU_CAPABILITY=default), MKL's reproducible path (MKL_CBWR=COMPATIBLE), baseline-ISA
     # compiled code, deterministic algorithms, fixed threads, so the same seed gives the same
     # records on any x86-64 machine. Off by default: it costs 35-52 % of the learner's updates

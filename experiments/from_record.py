@@ -16,7 +16,7 @@ from __future__ import annotations
 import ml_collections
 
 from experiments import base
-from srlvic.identity import load_trial_config
+from srlvic.run.identity import load_trial_config
 
 # Keys whose default changed what a trial does when they were added: the value that reproduces
 # the code before them (D-CAL-7: MuJoCo's default floor; D-LEARN-4: no stochastic final test;

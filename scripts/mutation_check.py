@@ -33,7 +33,7 @@ class Mutation(NamedTuple):
 
 MUTATIONS = (
     Mutation(
-        "relabelling-swap", "srlvic/trainer.py",
+        "relabelling-swap", "srlvic/core/trainer.py",
         "state.task_buffer.push(t.obs, t.a_task, t.reward, t.next_obs, t.mask)\n"
         "    if state.constraint_buffer is not None:\n"
         "        state.constraint_buffer.push(t.obs, t.a_exec, t.cost, t.next_obs, t.mask)",
@@ -43,7 +43,7 @@ MUTATIONS = (
         GUARDS, "Recovery RL's action relabelling (B-RRL)",
     ),
     Mutation(
-        "truncation-terminal", "srlvic/rollout.py",
+        "truncation-terminal", "srlvic/core/rollout.py",
         "0.0 if terminated else 1.0", "0.0 if terminated or truncated else 1.0",
         GUARDS, "the S16 mask (a horizon cut is not terminal)",
     ),

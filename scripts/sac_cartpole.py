@@ -17,7 +17,7 @@ import torch
 from dm_control import suite
 
 from srlvic.agents.sac import SAC
-from srlvic.replay import ReplayBuffer
+from srlvic.core.replay import ReplayBuffer
 
 
 def _flat(time_step) -> np.ndarray:

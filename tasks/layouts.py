@@ -17,8 +17,8 @@ A layout file `tasks/layouts/<name>.json` holds:
 above and no others, their types, straights > 0, turns left / right; D-LAY-2), then in code
 straights alternating with turns, offline points, the ball start and the goal (the end of the
 centreline) inside the maze, and no self-intersection: the wall bands of two straights that share
-no turn never overlap. The config validation (srlvic/config_checks.py) runs it before any work, and
-`load_layout` runs it too.
+no turn never overlap. The config validation (srlvic/run/config_checks.py) runs it before any work,
+and `load_layout` runs it too.
 
 `Layout` turns that data plus the channel geometry (width, wall thickness, outer-corner chamfer, all
 from the task config) into box walls, and answers geometric questions: `progress(xy)` (arc length of

@@ -4,6 +4,11 @@
   `experiments/`; `analysis/` imports nothing from `srlvic/`, `tasks/` or `experiments/`;
   `srlvic/` nothing from `experiments/`. Relative imports and modules loaded by file path count
   (DECLARED lists the edges the rules allow by name, D-ARCH-7).
+- The rooms of `srlvic/` by layer (LAYERS, D-ARCH-8): `tools -> run -> core -> agents`, a room
+  imports its own and the rooms below, never one above; imports inside functions and relative
+  imports count. The modules directly in `srlvic/` are the commands' entry points (`python -m
+  srlvic.launch`): each imports its own target `srlvic.<room>.<name>` and nothing else, and no
+  room imports one.
 - No import circle between the project's modules (imports inside functions count too: they
   still tie two modules to each other).
 - No module over MAX_MODULE_LINES lines, no function over MAX_FUNCTION_LINES (config builders
@@ -29,6 +34,9 @@ FORBIDDEN = {
 # Declared edges against the rule (D-ARCH-7): the tasks tools' default --config is the
 # experiments' base file, read by config_flags as the config to run, never imported as code.
 DECLARED = {("tasks/cli.py", "experiments.base")}
+# The rooms of srlvic/, bottom to top (D-ARCH-8): each may import its own room and those below.
+LAYERS = ("agents", "core", "run", "tools")
+SHIM = "entry point"  # the room of a module directly in srlvic/ (a command's `python -m` name)
 MAX_MODULE_LINES = 400
 MAX_FUNCTION_LINES = 80
 # Declared config builders: data written as code, one field per line, read top to bottom.
@@ -38,13 +46,13 @@ SIZE_EXEMPT = {("experiments/base.py", f"{section}_config")
 SIZE_DUE: set[tuple[str, str]] = set()
 
 
-def module_name(path: Path) -> str:
-    parts = path.relative_to(ROOT).with_suffix("").parts
+def module_name(path: Path, root: Path = ROOT) -> str:
+    parts = path.relative_to(root).with_suffix("").parts
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def source_files(*dirs: str) -> list[Path]:
-    return sorted(p for d in dirs for p in (ROOT / d).rglob("*.py"))
+def source_files(*dirs: str, root: Path = ROOT) -> list[Path]:
+    return sorted(p for d in dirs for p in (root / d).rglob("*.py"))
 
 
 def _absolute(node: ast.ImportFrom, path: Path, root: Path) -> str | None:
@@ -100,6 +108,88 @@ def project_graph() -> dict[str, set[str]]:
     files = {module_name(p): p for p in source_files(*PACKAGES)}
     return {mod: {n for n in imported_names(p) if n in files and n != mod}
             for mod, p in files.items()}
+
+
+def room(name: str) -> str | None:
+    """The room of an srlvic module (or of a name in it): 'agents', 'core', 'run', 'tools', SHIM
+    for a module directly in srlvic/, None for the package itself and for other packages."""
+    parts = name.split(".")
+    if parts[0] != "srlvic" or len(parts) < 2:
+        return None
+    return parts[1] if parts[1] in LAYERS else SHIM
+
+
+def _shim_problems(rel: str, module: str, names: set[str], root: Path) -> list[str]:
+    """An entry point imports its own target, srlvic.<room>.<its name>, and nothing else."""
+    stem = module.split(".")[1]
+    targets = [f"srlvic.{r}.{stem}" for r in LAYERS
+               if (root / "srlvic" / r / f"{stem}.py").is_file()]
+    target = next((t for t in targets if t in names), None)
+    if target is None:
+        return [f"{rel}: imports no srlvic.<room>.{stem} (an entry point runs its own command)"]
+    return [f"{rel}: {name} (an entry point imports only {target})" for name in sorted(names)
+            if name != target and not name.startswith(f"{target}.")]
+
+
+def layer_violations(root: Path = ROOT) -> list[str]:
+    """'path: name (why)' for each import of srlvic/ against LAYERS: an import of a room above the
+    importer's, a room importing an entry point, an entry point importing anything but its own
+    target. Every import counts: top level, inside functions, relative."""
+    rank = {r: i for i, r in enumerate(LAYERS)}
+    found = []
+    for path in source_files("srlvic", root=root):
+        rel, module = str(path.relative_to(root)), module_name(path, root)
+        names = imported_names(path, root)
+        if room(module) == SHIM:
+            found += _shim_problems(rel, module, names, root)
+            continue
+        if room(module) is None:  # srlvic/__init__.py: the map of the rooms, imports nothing
+            found += [f"{rel}: {name} (the package's __init__ imports nothing)"
+                      for name in sorted(names) if name.startswith("srlvic")]
+            continue
+        for name in sorted(names):
+            to = room(name)
+            if to == SHIM:
+                found.append(f"{rel}: {name} (an entry point; import its srlvic.<room> module)")
+            elif to is not None and rank[to] > rank[room(module)]:
+                found.append(f"{rel}: {name} ({room(module)} may import "
+                             f"{', '.join(LAYERS[:rank[room(module)] + 1][::-1])})")
+    return found
+
+
+def test_srlvic_rooms_by_layer():
+    assert layer_violations() == []
+
+
+def test_the_layer_check_can_fail(tmp_path):
+    files = {
+        "srlvic/__init__.py": "",
+        "srlvic/agents/__init__.py": "import srlvic.run.c\n",  # up two rooms
+        "srlvic/core/__init__.py": "",
+        "srlvic/core/a.py": "def f():\n    from ..tools import b\n",  # in a function, relative
+        "srlvic/core/ok.py": "from srlvic.agents import x\nfrom . import a\n",
+        "srlvic/run/c.py": "from srlvic import launch\n",  # a room importing an entry point
+        "srlvic/tools/b.py": "from srlvic.run import c\nfrom srlvic.core import a\n",
+        "srlvic/tools/probe.py": "def run():\n    pass\n",
+        "srlvic/probe.py": "from srlvic.tools.probe import run\n",  # a good entry point
+        "srlvic/launch.py": "import os\nfrom srlvic.run.c import run\n",  # not its own target
+        "srlvic/study.py": "from srlvic.tools.probe import run\n",  # no srlvic.<room>.study
+    }
+    for rel, text in files.items():
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(text)
+    assert layer_violations(tmp_path) == [
+        "srlvic/agents/__init__.py: srlvic.run.c (agents may import agents)",
+        "srlvic/core/a.py: srlvic.tools (core may import core, agents)",
+        "srlvic/core/a.py: srlvic.tools.b (core may import core, agents)",
+        "srlvic/launch.py: imports no srlvic.<room>.launch (an entry point runs its own command)",
+        "srlvic/run/c.py: srlvic.launch (an entry point; import its srlvic.<room> module)",
+        "srlvic/study.py: imports no srlvic.<room>.study (an entry point runs its own command)",
+    ]
+    (tmp_path / "srlvic/run/launch.py").write_text("")
+    (tmp_path / "srlvic/launch.py").write_text("import os\nfrom srlvic.run.launch import run\n")
+    assert "srlvic/launch.py: os (an entry point imports only srlvic.run.launch)" in (
+        layer_violations(tmp_path))
 
 
 def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from srlvic import records
+from srlvic.core import records
 
 LATEST = "latest.pt"
 PREVIOUS = "previous.pt"

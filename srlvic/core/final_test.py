@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from srlvic import records
-from srlvic.rollout import FINAL_TEST_SEED_BASE, evaluate_policy
-from srlvic.train_state import DONE, TrainState
+from srlvic.core import records
+from srlvic.core.rollout import FINAL_TEST_SEED_BASE, evaluate_policy
+from srlvic.core.train_state import DONE, TrainState
 
 log = logging.getLogger("srlvic.trainer")
 

@@ -30,15 +30,15 @@ from typing import Any
 import numpy as np
 
 from analysis import confighash
-from srlvic import records, rollout
-from srlvic.compiling import compile_done, compile_starts, risk_key
-from srlvic.obs import ObsScaler
+from srlvic.core import records, rollout
+from srlvic.core.compiling import compile_done, compile_starts, risk_key
+from srlvic.core.obs import ObsScaler
 from tasks.demonstrations import demonstrations
 from tasks.generate_layout import FAMILY
 from tasks.reward import transition_reward
 from tasks.scripted_moves import collect, split_counts
 
-log = logging.getLogger(__name__)
+log = logging.getLogger("srlvic.offline")  # the name log.txt records (D-ARCH-8)
 
 # The keys of config.offline that change what is collected (pre-training and caching keys do not).
 COLLECTION_KEYS = ("transitions", "num_points", "point_noise", "moves_per_reset", "seed")

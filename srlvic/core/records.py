@@ -85,7 +85,7 @@ def write_atomic(
 
     Two processes writing the same path each use their own temp file; the last rename wins and
     neither can leave a partial file behind. `before_replace()` runs once the temp file is complete
-    (the checkpoint rotation latest -> previous, srlvic.checkpoints).
+    (the checkpoint rotation latest -> previous, srlvic.core.checkpoints).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -122,7 +122,7 @@ class ReplayBuffer(_Ring):
 
 class MixedReplayBuffer(ReplayBuffer):
     """D-LEARN-1 task buffer: the online ring plus the scripted offline transitions (with rewards
-    recomputed under the trial's reward, `srlvic.offline.task_transitions`), mixed in an exact
+    recomputed under the trial's reward, `srlvic.core.offline.task_transitions`), mixed in an exact
     proportion per batch. `len()` and `can_sample` count the online part only, so the updates
     start at the same step as without offline data."""
 

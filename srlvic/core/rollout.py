@@ -14,10 +14,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from srlvic.gate import gate_options, make_gate
-from srlvic.obs import ObsScaler
-from srlvic.records import ball_columns
-from srlvic.train_state import EVAL_ENV, derived_seed
+from srlvic.core.gate import gate_options, make_gate
+from srlvic.core.obs import ObsScaler
+from srlvic.core.records import ball_columns
+from srlvic.core.seeds import EVAL_ENV, derived_seed
 
 # seed_base of the final test (S29) and of `python -m srlvic.evaluate`: both draw the same starts.
 FINAL_TEST_SEED_BASE = (1,)

@@ -1,9 +1,10 @@
 """The training state of one trial (brax style): one object that holds everything a trial needs
 to continue exactly -- learners and optimisers, both buffers (S16), every RNG and the counters --
-and whose `state_dict()` is the checkpoint (`srlvic.checkpoints`: atomic, last two kept).
+and whose `state_dict()` is the checkpoint (`srlvic.core.checkpoints`: atomic, last two kept).
 
-Every seed is derived from the one trial seed and a purpose (`derived_seed`), so the streams of
-training, evaluation, warm-up actions, network initialisation and batch sampling are independent.
+Every seed is derived from the one trial seed and a purpose (`srlvic.core.seeds.derived_seed`),
+so the streams of training, evaluation, warm-up actions, network initialisation and batch sampling
+are independent.
 """
 
 from __future__ import annotations
@@ -18,26 +19,18 @@ from typing import Any
 import numpy as np
 import torch
 
-from srlvic import checkpoints, records
 from srlvic.agents import build
-from srlvic.gate import gate_options, make_gate
-from srlvic.obs import WRENCH_DIM
-from srlvic.replay import ConstraintBuffer, MixedReplayBuffer, ReplayBuffer
+from srlvic.core import checkpoints, records
+from srlvic.core.gate import gate_options, make_gate
+from srlvic.core.obs import WRENCH_DIM
+from srlvic.core.replay import ConstraintBuffer, MixedReplayBuffer, ReplayBuffer
+from srlvic.core.seeds import AGENTS, BATCHES, NUMPY, derived_seed
 
 OBS_DIM = 9
 ACT_DIM = 4
 CHECKPOINT = "checkpoints/latest.pt"  # and checkpoints/previous.pt, the one before (checkpoints)
 DONE = "DONE"
 CHECKPOINT_VERSION = 1
-
-# Purposes of the seeds derived from the one trial seed (np.random.SeedSequence entropy suffix).
-TRAIN_ENV, EVAL_ENV, NUMPY, AGENTS, BATCHES = range(5)
-
-
-def derived_seed(seed: int, *purpose: int) -> int:
-    """A 31-bit seed derived from the trial seed and a purpose path, independent across purposes."""
-    return int(np.random.SeedSequence([int(seed), *map(int, purpose)]).generate_state(1)[0] >> 1)
-
 
 def build_agents(agent_cfg, seed: int):
     """The learners of a trial (S16-S19), initialised from the trial seed."""

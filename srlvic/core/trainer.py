@@ -20,7 +20,7 @@ Brax style: all state lives in one `train_state.TrainState` whose `state_dict()`
 (learners and optimisers, both buffers, every RNG, the counters), and the loop is a few named
 functions of it: `train_episode`, `update_step`, `record_episode`, `periodic_evaluation`,
 `final_test`. What a run works with besides (environments, records, TensorBoard) is a `TrialRun`,
-rebuilt on every resume. Episode starts depend on no hidden env state (`srlvic.rollout`), so a
+rebuilt on every resume. Episode starts depend on no hidden env state (`srlvic.core.rollout`), so a
 resumed trial replays exactly.
 """
 
@@ -39,11 +39,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from srlvic import checkpoints, compiling, offline, records
 from srlvic.agents import update_risk
-from srlvic.final_test import final_test
-from srlvic.obs import ObsScaler
-from srlvic.rollout import (  # noqa: F401  FINAL_TEST_SEED_BASE: re-exported for the tools
+from srlvic.core import checkpoints, compiling, offline, records
+from srlvic.core.final_test import final_test
+from srlvic.core.obs import ObsScaler
+from srlvic.core.rollout import (  # noqa: F401  FINAL_TEST_SEED_BASE: re-exported for the tools
     FINAL_TEST_SEED_BASE,
     EpisodeResult,
     Transition,
@@ -52,18 +52,17 @@ from srlvic.rollout import (  # noqa: F401  FINAL_TEST_SEED_BASE: re-exported fo
     make_env,
     run_episode,
 )
-from srlvic.train_state import (
+from srlvic.core.seeds import TRAIN_ENV, derived_seed
+from srlvic.core.train_state import (
     ACT_DIM,
     CHECKPOINT,
     DONE,
-    TRAIN_ENV,
     TrainState,
-    derived_seed,
     save_checkpoint,
     unrecoverable_records,
 )
 
-log = logging.getLogger(__name__)
+log = logging.getLogger("srlvic.trainer")  # the name log.txt records (D-ARCH-8)
 
 
 Stage = Callable[[str, dict], None]

@@ -1,6 +1,6 @@
 """Bounds of a run checked before any work (S38; D-REL-6, D-REL-9): how many seeds one launch
 takes, whether the maze lies in the arm's reach, and whether the constraint buffer holds the
-offline data. `srlvic.config_checks` calls these; each returns None or (config path, value, what
+offline data. `srlvic.run.config_checks` calls these; each returns None or (config path, value, what
 is allowed).
 """
 

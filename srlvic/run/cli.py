@@ -19,7 +19,7 @@ from analysis.clihelp import existing_files, help_exits_zero, missing_file, near
 from analysis.writable import check_writable_dir as _check_writable_dir
 from analysis.writable import disk_full_line, free_bytes, no_space
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 class LaunchError(Exception):
@@ -174,7 +174,19 @@ def run_app(define_flags, main) -> None:
                 full.filename or "a file", None, free_bytes(full.filename or ".")))
 
     define_flags()
+    _help_of(main.__module__)
     app.run(quiet_main, flags_parser=help_exits_zero(parse_flags))
+
+
+def _help_of(module: str) -> None:
+    """absl's --help is `__main__`'s docstring and key flags; a command's `__main__` is its entry
+    point in srlvic/ (`python -m srlvic.launch`), its code the srlvic.<room> module `module`, so
+    the help is that module's docstring and flags (D-ARCH-8)."""
+    from absl import flags
+
+    sys.modules["__main__"].__doc__ = sys.modules[module].__doc__
+    for flag in flags.FLAGS.get_key_flags_for_module(module):
+        flags.FLAGS.register_key_flag_for_module(sys.argv[0], flag)
 
 
 def run_tool(argv: Sequence[str], work: Callable[[], str]) -> None:

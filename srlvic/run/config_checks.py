@@ -19,8 +19,8 @@ from typing import Any
 
 import ml_collections
 
-from srlvic import config_safety
-from srlvic.checks import (  # noqa: F401  the rule builders, re-exported
+from srlvic.run import config_safety
+from srlvic.run.checks import (  # noqa: F401  the rule builders, re-exported
     Check,
     _is_int,
     _is_number,
@@ -345,7 +345,7 @@ def _cross_checks(flat: dict[str, Any]) -> None:
     if points is not None and listed is not None and points != listed:
         _fail("offline.num_points", points,
               f"must be {listed}: the offline points layout {flat['task.layout']!r} lists (S21)")
-    from srlvic import bounds  # the arm's reach, the constraint buffer (D-REL-6, D-REL-9)
+    from srlvic.run import bounds  # the arm's reach, the constraint buffer (D-REL-6, D-REL-9)
     bounds.check(flat, _fail)
 
 

@@ -20,8 +20,8 @@ from typing import Any
 import ml_collections
 
 from analysis import confighash
-from srlvic import numerics, records
-from srlvic.cli import LaunchError
+from srlvic.core import numerics, records
+from srlvic.run.cli import REPO, LaunchError
 
 CONFIG_FILE = "config.json"
 DONE_FILE = "DONE"
@@ -87,7 +87,7 @@ def compare_versions(recorded: dict[str, Any], running: dict[str, Any]) -> str:
 
 def git_commit() -> dict[str, Any] | None:
     """The source tree's commit and whether it had uncommitted changes, or None outside git."""
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    root = REPO
     try:
         commit = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10
@@ -187,7 +187,7 @@ def prepare_trial(config: ml_collections.ConfigDict, path: str) -> None:
 def load_trial(run: str, finished: bool = True):
     """(config, agents of the final checkpoint) of a finished trial directory; with
     `finished=False` also of a running or stopped one (its newest checkpoint)."""
-    from srlvic import checkpoints, train_state
+    from srlvic.core import checkpoints, train_state
 
     config = load_trial_config(run)
     if finished and not os.path.exists(os.path.join(run, DONE_FILE)):

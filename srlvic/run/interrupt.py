@@ -122,7 +122,7 @@ def watch_parent(pid: int | None = None, start: str | None = None) -> None:
     """A daemon thread that sends this process SIGTERM once its launcher is gone (D-REL-2).
 
     Without `pid`: the multiprocessing parent (its sentinel becomes ready when it exits). With
-    `pid` (and its start time, srlvic.lock.process_start): that process, looked at every
+    `pid` (and its start time, srlvic.run.lock.process_start): that process, looked at every
     WATCH_PERIOD_S (a submitit-local job's launcher is its grandparent)."""
     if pid is None:
         import multiprocessing
@@ -136,7 +136,7 @@ def watch_parent(pid: int | None = None, start: str | None = None) -> None:
             wait([parent.sentinel])
             _terminate_self()
     else:
-        from srlvic.lock import process_start
+        from srlvic.run.lock import process_start
 
         def run() -> None:
             while True:

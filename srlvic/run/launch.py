@@ -21,24 +21,26 @@ checkpoint, and a trial directory that holds another config is refused. Each tri
 progress bar per stage (offline data, pre-training, training, final test, probe) and ends with
 one summary line.
 """
-# For developers: this module is the command line alone (flags, validation, the plan of a batch,
-# S36, S38). It drives srlvic.identity (hash, run record, trial state), srlvic.launchers (one
-# trial, the local pool, submitit), srlvic.progress (bars, summary lines) and srlvic.cli
-# (one-line errors, exit 2). A running trial holds TRIAL/LOCK (srlvic.lock).
+# For developers: this module is the command line alone (flags, validation, the batch, S36, S38);
+# `python -m srlvic.launch` runs it. It drives srlvic.run.plan (seeds, scenario, one config per
+# seed: shared with the study), srlvic.run.identity (hash, run record, trial state),
+# srlvic.run.launchers (one trial, submitit), srlvic.run.pool (the local pool),
+# srlvic.run.progress (bars, summary lines) and srlvic.run.cli (one-line errors, exit 2). A running
+# trial holds TRIAL/LOCK (srlvic.run.lock).
 
 from __future__ import annotations
 
 import os
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import ml_collections
 
-from srlvic import config_checks, interrupt, numerics
-from srlvic.bounds import MAX_SEEDS
-from srlvic.cli import (
+from srlvic.core import numerics
+from srlvic.run import config_checks, interrupt
+from srlvic.run.cli import (
     LaunchError,
     check_writable_dir,
     fail,
@@ -47,8 +49,8 @@ from srlvic.cli import (
     require_when,
     run_app,
 )
-from srlvic.identity import trial_dir, trial_state
-from srlvic.launchers import (
+from srlvic.run.identity import trial_dir, trial_state
+from srlvic.run.launchers import (
     check_offline_dataset,
     check_resumable,
     ensure_offline_dataset,
@@ -56,55 +58,9 @@ from srlvic.launchers import (
     run_submitit,
     stop_line,
 )
-from srlvic.pool import run_pool
-from srlvic.progress import format_duration, summary_line
-
-LAUNCHERS = ("local", "slurm", "submitit_local")
-
-
-def parse_seeds(text: str) -> list[int]:
-    """'0,1,2', '0-2' or a mix ('0-2,5'); each seed a non-negative integer, no duplicates, at
-    most bounds.MAX_SEEDS of them (counted before a range is expanded; D-REL-6)."""
-    seeds: list[int] = []
-    most = MAX_SEEDS
-    too_many = LaunchError(f"--seeds={text!r}: {most} seeds at most in one launch or study "
-                           f"(srlvic.bounds.MAX_SEEDS); split the range into batches")
-    try:
-        for part in text.split(","):
-            part = part.strip()
-            if "-" in part:
-                lo, hi = (int(x) for x in part.split("-", 1))
-                if lo > hi:
-                    raise ValueError
-                if len(seeds) + hi - lo + 1 > most:
-                    raise too_many
-                seeds.extend(range(lo, hi + 1))
-            else:
-                seeds.append(int(part))
-    except ValueError:
-        raise LaunchError(f"--seeds={text!r}: must be seeds like 0,1,2 or 0-2") from None
-    if len(seeds) > most:
-        raise too_many
-    if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds) or not seeds:
-        raise LaunchError(
-            f"--seeds={text!r}: must be distinct non-negative integers like 0,1,2 or 0-2"
-        )
-    return seeds
-
-
-def resolve_scenario(config: ml_collections.ConfigDict, overrides: Mapping[str, Any]) -> None:
-    """Writes the task scenario's layout and obstacles into `config` (tasks/scenarios); keys
-    given on the command line (`overrides`, absl's override_values) win."""
-    from tasks.scenarios import apply_scenario
-
-    with config.unlocked():
-        apply_scenario(config.task, [k for k in overrides if k.startswith("task.")])
-
-
-def with_seed(config: ml_collections.ConfigDict, seed: int) -> ml_collections.ConfigDict:
-    config = ml_collections.ConfigDict(config.to_dict())
-    config.seed = seed
-    return config
+from srlvic.run.plan import LAUNCHERS, parse_seeds, resolve_scenario, with_seed
+from srlvic.run.pool import run_pool
+from srlvic.run.progress import format_duration, summary_line
 
 
 def _define_flags() -> None:
@@ -219,9 +175,9 @@ def main(argv: Sequence[str]) -> None:
 
 
 def _run_inline(cfg: ml_collections.ConfigDict, path: str, show_progress: bool) -> Any:
-    from srlvic.checkpoints import CheckpointError
-    from srlvic.lock import LockError
-    from srlvic.records import DiskFull
+    from srlvic.core.checkpoints import CheckpointError
+    from srlvic.core.records import DiskFull
+    from srlvic.run.lock import LockError
 
     try:
         return run_inline(cfg, path, show_progress)
@@ -240,8 +196,8 @@ def _warn(message: str) -> None:
 def _run_batch(config: ml_collections.ConfigDict, to_run, FLAGS) -> dict[int, Any] | None:
     """A batch of seeds: the local pool or submitit, under the batch's lock (D-REL-4); a stop
     signal or a full disk ends it with one line (exit 128 + signal, or 2)."""
-    from srlvic.lock import BATCH_LOCK_FILE, LockError, TrialLock
-    from srlvic.records import DiskFull
+    from srlvic.core.records import DiskFull
+    from srlvic.run.lock import BATCH_LOCK_FILE, LockError, TrialLock
 
     batch_lock = None
     if FLAGS.launcher != "slurm" or FLAGS.slurm_wait:

@@ -1,6 +1,6 @@
 """How trials run (S36): one trial under its lock (`run_one`, what every way runs), submitit (Slurm
 or its local executor), and the one line of a stopped batch; the local process pool is
-`srlvic.pool`. Pool and submitit workers import `run_one` by name.
+`srlvic.run.pool`. Pool and submitit workers import `run_one` by name.
 """
 
 from __future__ import annotations
@@ -14,16 +14,24 @@ from typing import Any
 import ml_collections
 
 from analysis.writable import free_bytes, no_space
-from srlvic import interrupt, numerics
-from srlvic.cli import LaunchError, quiet_library_logs
-from srlvic.identity import config_dict, prepare_trial, tuples, versions_differ
-from srlvic.progress import TrialView, format_duration, summary_line
+from srlvic.core import numerics
+from srlvic.run import interrupt
+from srlvic.run.cli import LaunchError, quiet_library_logs
+from srlvic.run.identity import (
+    config_dict,
+    load_trial,
+    prepare_trial,
+    tuples,
+    versions_differ,
+)
+from srlvic.run.progress import TrialView, format_duration, summary_line
 
 
 def check_resumable(path: str) -> None:
     """LaunchError if a trial to resume is held by a live process or has no usable checkpoint;
     one warning line if its recorded package versions differ from the running ones (D-REPRO-4)."""
-    from srlvic import checkpoints, lock, train_state
+    from srlvic.core import checkpoints, train_state
+    from srlvic.run import lock
 
     try:
         lock.check(path)
@@ -42,7 +50,7 @@ def _note(path: str, message: str) -> None:
 
     handler = logging.FileHandler(os.path.join(path, "log.txt"))
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
-    logger = logging.getLogger(__name__)
+    logger = logging.getLogger("srlvic.launchers")  # the name log.txt records (D-ARCH-8)
     logger.addHandler(handler)
     try:
         logger.warning(message)
@@ -66,9 +74,9 @@ def run_one(
     A stop signal (`interrupt.Interrupted`) leaves a line in log.txt and releases the lock."""
     import logging
 
-    from srlvic.lock import TrialLock
-    from srlvic.probe import PROBE_CSV, probe_critic, probe_run
-    from srlvic.records import DiskFull
+    from srlvic.core.probe import PROBE_CSV, probe_critic
+    from srlvic.core.records import DiskFull
+    from srlvic.run.lock import TrialLock
 
     start = time.perf_counter()
     config = ml_collections.ConfigDict(tuples(config_data))
@@ -104,7 +112,7 @@ def run_one(
     # The trainer logs to the trial's log.txt; keep the console for the progress bars.
     logging.getLogger("srlvic").propagate = False
     numerics.prepare(config.agent, warn)  # D-REPRO-1: before the trainer imports torch
-    from srlvic import trainer
+    from srlvic.core import trainer
     with TrialLock(path, warn=warn):
         try:
             prepare_trial(config, path)
@@ -112,7 +120,8 @@ def run_one(
                                              before_done=probe if wants_probe else None) or {})
             if not summary.get("stopped") and wants_probe and not os.path.exists(probe_file):
                 stage("probe", {"actions": int(config.protocol.probe_actions)})
-                probe_run(path)
+                recorded, agents = load_trial(path)
+                probe_critic(path, recorded, agents.safety_critic)
         except Exception as e:  # ENOSPC from a library (TensorBoard...) too: one DiskFull line
             full = no_space(e)
             if full is None or isinstance(e, DiskFull):
@@ -135,7 +144,7 @@ def check_offline_dataset(config: ml_collections.ConfigDict, path: str) -> None:
     its sidecar (content hash, row count) or cannot be read: checked before any work."""
     if config.agent.algorithm != "recovery_rl":
         return
-    from srlvic import offline
+    from srlvic.core import offline
 
     npz, sidecar = offline.dataset_paths(offline.dataset_dir(config, path),
                                          offline.collection_hash(config))
@@ -158,7 +167,7 @@ def ensure_offline_dataset(
         return
     from pathlib import Path
 
-    from srlvic import offline, rollout
+    from srlvic.core import offline, rollout
 
     dataset_dir = offline.dataset_dir(config, Path(path))
     npz, sidecar = offline.dataset_paths(dataset_dir, offline.collection_hash(config))
@@ -192,7 +201,7 @@ def _submitit_task(config_data: dict[str, Any], path: str,
     job stops once that process is gone (submitit-local jobs, D-REL-2)."""
     import signal
 
-    from srlvic.records import DiskFull
+    from srlvic.core.records import DiskFull
 
     interrupt.install((signal.SIGTERM,))  # SIGINT: left as inherited (ignored when local)
     if watch is not None:
@@ -207,7 +216,7 @@ def _submitit_task(config_data: dict[str, Any], path: str,
 
 
 def _job_result(value: Any) -> Any:
-    from srlvic.records import DiskFull
+    from srlvic.core.records import DiskFull
 
     if isinstance(value, Mapping) and "interrupted" in value:
         return interrupt.Interrupted(int(value["interrupted"]))
@@ -239,7 +248,7 @@ def run_submitit(
     unfinished jobs (`interrupt.BatchStopped`); submitit-local jobs watch the launcher (D-REL-2)."""
     import submitit
 
-    from srlvic.lock import process_start
+    from srlvic.run.lock import process_start
 
     cluster = "local" if launcher == "submitit_local" else "slurm"
     executor = submitit.AutoExecutor(folder=folder, cluster=cluster)
@@ -262,7 +271,7 @@ def run_submitit(
         print(f"job logs in {folder}; relaunch the same command to resume or skip",
               file=sys.stderr)
         return None
-    from srlvic.records import DiskFull
+    from srlvic.core.records import DiskFull
 
     results: dict[int, dict[str, Any] | BaseException] = {}
     try:

@@ -4,8 +4,8 @@
 JSON {pid, host, start, token, created_unix}. A lock whose process is gone (same host, pid not
 running, or the pid now belongs to a process started later) is stale and taken over; a lock held
 by a live process, or by a process on another host (which cannot be checked from here), is refused
-with one line naming the holder. `srlvic.launchers.run_one` holds it around the whole trial, so the
-inline, pool and submitit paths all take it.
+with one line naming the holder. `srlvic.run.launchers.run_one` holds it around the whole trial,
+so the inline, pool and submitit paths all take it.
 """
 
 from __future__ import annotations

@@ -3,8 +3,8 @@
 One spawned process per trial (no forked torch/MuJoCo state), at most `workers` at a time, each
 reporting its progress, stages and result on one queue. The pool owns its workers:
 
-- a stop signal to the launcher (`srlvic.interrupt`) starts no further trial and sends SIGTERM to
-  the running ones, which stop where they are (LOCK released, resumed from their last checkpoint
+- a stop signal to the launcher (`srlvic.run.interrupt`) starts no further trial and sends SIGTERM
+  to the running ones, which stop where they are (LOCK released, resumed from their last checkpoint
   on the next launch); a worker still alive after `interrupt.STOP_GRACE_S` is killed (its LOCK
   is then stale and taken over with a warning);
 - workers ignore SIGINT (a Ctrl-C reaches the whole process group: the launcher decides), and each
@@ -29,8 +29,8 @@ from typing import Any
 
 import ml_collections
 
-from srlvic import interrupt
-from srlvic.records import DiskFull
+from srlvic.core.records import DiskFull
+from srlvic.run import interrupt
 
 
 def _picklable(e: BaseException) -> BaseException:
@@ -49,8 +49,8 @@ def _worker(q, threads: int, config_data: dict[str, Any], path: str, key: int) -
     try:
         # No torch here: run_one sets agent.reproducible's environment before torch loads, and
         # the trainer sets the thread count (D-REPRO-1).
-        from srlvic.cli import quiet_library_logs
-        from srlvic.launchers import run_one
+        from srlvic.run.cli import quiet_library_logs
+        from srlvic.run.launchers import run_one
 
         quiet_library_logs()
         result = run_one(
@@ -78,8 +78,8 @@ def run_pool(
     """Runs `trials` in at most `workers` processes, one tqdm line each (module docstring)."""
     import multiprocessing as mp
 
-    from srlvic.identity import config_dict
-    from srlvic.progress import Slots, TrialView, queued_line
+    from srlvic.run.identity import config_dict
+    from srlvic.run.progress import Slots, TrialView, queued_line
 
     ctx = mp.get_context("spawn")
     q = ctx.Queue()

@@ -22,7 +22,7 @@ import ml_collections
 
 from analysis.clihelp import plain
 from analysis.trialtime import trial_time
-from srlvic.cli import last_line
+from srlvic.run.cli import last_line
 
 # What one torch.compile of an update costs on a 2-core machine (D-UX-2: 60-100 s alone, about
 # 200 s while other work shares the cores; the line after it gives the measured time).

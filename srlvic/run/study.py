@@ -41,14 +41,12 @@ from typing import Any
 
 import ml_collections
 
-from srlvic import cli, config_checks, identity, launchers, progress
-from srlvic import launch as L
+from srlvic.run import cli, config_checks, identity, launchers, plan, progress
 
 STUDY_KEYS = {"name", "experiments", "variant", "seeds", "overrides", "grid"}
 ENTRY_KEYS = {"experiment", "suffix", "overrides"}
 STUDY_REASON = "two studies on one workdir would run the same trials"
-EXPERIMENTS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                               "experiments")
+EXPERIMENTS_DIR = os.path.join(cli.REPO, "experiments")
 
 
 def _load_module(path: str, what: str):
@@ -204,7 +202,7 @@ def experiment_config(stem: str, variant: str) -> ml_collections.ConfigDict:
 
 def resolve_trials(study: Mapping[str, Any], workdir: str, sets: Mapping[str, str]):
     """Every trial of the study as (config, trial_dir, state), all validated first."""
-    seeds = L.parse_seeds(str(study["seeds"]))
+    seeds = plan.parse_seeds(str(study["seeds"]))
     trials = []
     for entry in study["experiments"]:
         stem, suffix, own = entry_parts(entry)
@@ -218,12 +216,12 @@ def resolve_trials(study: Mapping[str, Any], workdir: str, sets: Mapping[str, st
                 config.name = f"{config.name}{'-' + suffix if suffix else ''}{point_suffix(point)}"
             try:
                 config_checks.validate(config)
-                L.resolve_scenario(config, {**overrides, **point})
+                plan.resolve_scenario(config, {**overrides, **point})
                 config_checks.validate(config)
             except (config_checks.ConfigError, ValueError) as e:
                 raise cli.LaunchError(f"[{config.name}] {e}") from None
             for seed in seeds:
-                cfg = L.with_seed(config, seed)
+                cfg = plan.with_seed(config, seed)
                 path = identity.trial_dir(workdir, cfg)
                 state = identity.trial_state(path, cfg)
                 if state == "resume":
@@ -233,7 +231,7 @@ def resolve_trials(study: Mapping[str, Any], workdir: str, sets: Mapping[str, st
     if len(set(names)) != len(names):
         raise cli.LaunchError("two trials of the study share a trial directory; give the "
                             "experiments distinct names (cohorts: distinct 'suffix' values)")
-    from srlvic import offline
+    from srlvic.core import offline
 
     checked = set()
     for cfg, path, _ in trials:  # a cached dataset that does not match its sidecar: exit 2 now
@@ -248,7 +246,7 @@ def _run(to_run, FLAGS, study_name: str) -> dict[int, Any] | None:
     if FLAGS.launcher == "local":
         from collections import Counter
 
-        from srlvic import offline
+        from srlvic.core import offline
 
         # A dataset that several trials share is collected once before the pool fans out (else
         # each would collect the same one at once); one used by a single trial is collected by
@@ -262,7 +260,7 @@ def _run(to_run, FLAGS, study_name: str) -> dict[int, Any] | None:
                 seen.add(key)
                 launchers.ensure_offline_dataset(cfg, path, show_progress=FLAGS.progress)
         workers = FLAGS.workers or min(os.cpu_count() or 1, len(to_run))
-        from srlvic.pool import run_pool
+        from srlvic.run.pool import run_pool
 
         return run_pool(to_run, min(workers, len(to_run)), FLAGS.progress)
     folder = os.path.join(FLAGS.workdir, "submitit", study_name)
@@ -274,7 +272,7 @@ def _run(to_run, FLAGS, study_name: str) -> dict[int, Any] | None:
 def main(argv: Sequence[str]) -> None:
     from absl import flags
 
-    from srlvic.lock import STUDY_LOCK_FILE, LockError, TrialLock, check
+    from srlvic.run.lock import STUDY_LOCK_FILE, LockError, TrialLock, check
 
     FLAGS = flags.FLAGS
     study_lock = None
@@ -305,8 +303,8 @@ def main(argv: Sequence[str]) -> None:
 
 
 def _run_study(trials, FLAGS, study: Mapping[str, Any]) -> None:
-    from srlvic import interrupt
-    from srlvic.records import DiskFull
+    from srlvic.core.records import DiskFull
+    from srlvic.run import interrupt
 
     to_run = [(cfg, path) for cfg, path, state in trials if state != "done"]
     print(f"[study {study['name']}] {len(trials)} trials: {len(trials) - len(to_run)} finished "
@@ -360,7 +358,7 @@ def _define_flags() -> None:
     flags.DEFINE_string("workdir", None, "Root of the run directories.")
     flags.DEFINE_multi_string("set", [], "Shared override PATH=VALUE (repeatable); wins over the "
                               "study file's overrides.")
-    flags.DEFINE_enum("launcher", "local", L.LAUNCHERS, "local pool, submitit_local or slurm.")
+    flags.DEFINE_enum("launcher", "local", plan.LAUNCHERS, "local pool, submitit_local or slurm.")
     flags.DEFINE_integer("workers", 0, "Local pool size (0 = min(cores, trials)).",
                          lower_bound=0)
     flags.DEFINE_string("slurm_partition", None, "Slurm partition.")
@@ -375,5 +373,9 @@ def _define_flags() -> None:
     cli.require_when("slurm_partition", "launcher", "slurm")
 
 
-if __name__ == "__main__":
+def run() -> None:
     cli.run_app(_define_flags, main)
+
+
+if __name__ == "__main__":
+    run()

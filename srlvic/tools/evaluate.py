@@ -3,7 +3,7 @@
 protocol.final_test_episodes, 100; NAME to the trial's own layout).
 
 Loads the trial's config from its config.json and its final checkpoint, and runs
-`srlvic.rollout.evaluate_policy` (deterministic, gate on) with the same episode seeds as the
+`srlvic.core.rollout.evaluate_policy` (deterministic, gate on) with the same episode seeds as the
 trainer's own final test. The trainer's `evaluation.csv` is the trial's record of the final test and
 is never touched: a post-hoc test writes `evaluation_<NAME>_<N>ep.csv` (the `ep` suffix keeps layout
 names that end in a number, such as shape_2, unambiguous for analysis.load). An existing file of
@@ -16,9 +16,10 @@ import os
 from collections.abc import Sequence
 from typing import Any
 
-from srlvic import config_checks, records
-from srlvic.cli import LaunchError, refuse_existing, require, run_app, run_tool
-from srlvic.identity import load_trial, load_trial_config
+from srlvic.core import records
+from srlvic.run import config_checks
+from srlvic.run.cli import LaunchError, refuse_existing, require, run_app, run_tool
+from srlvic.run.identity import load_trial, load_trial_config
 
 
 def apply_layout(config, layout: str | None) -> None:
@@ -45,7 +46,7 @@ def evaluate_run(
     """Runs the test and writes evaluation_<layout>_<N>ep.csv; returns (path, rows).
     `episodes` None = the trial's own protocol.final_test_episodes (S29); `layout` None = the
     trial's own layout."""
-    from srlvic import rollout
+    from srlvic.core import rollout
 
     config = load_trial_config(run)
     if episodes is None:

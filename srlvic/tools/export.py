@@ -20,10 +20,10 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-from srlvic import records
-from srlvic.cli import LaunchError, refuse_existing, require, run_app, run_tool
-from srlvic.identity import config_hash, load_trial
-from srlvic.obs import ObsScaler
+from srlvic.core import records
+from srlvic.core.obs import ObsScaler
+from srlvic.run.cli import LaunchError, refuse_existing, require, run_app, run_tool
+from srlvic.run.identity import config_hash, load_trial
 from tasks.control import denormalise
 
 CONTRACT_EXTRA_FILE = "contract.json"

@@ -6,7 +6,7 @@ One factor at a time away from the trial's own task: the layout (shape_1, shape_
 complex and `--generated` generated layouts gen:<HELD_OUT_SEED + i> that no training stream
 draws), the flange diameter (1-4 cm, task.peg_radius), the obstacles (ball count, ball mass, and
 the non-spherical kinds of task.obstacle) and the OU observation noise (task.obs_noise.enabled,
-S33). Each condition runs `srlvic.trainer.evaluate_policy` (deterministic, gate on) with the
+S33). Each condition runs `srlvic.core.trainer.evaluate_policy` (deterministic, gate on) with the
 trial's final checkpoint for N episodes (default 10); every condition draws the same start seeds,
 so conditions differ only in the task. Writes DIR/generalisation.csv (one row per episode, the
 condition columns first) and DIR/generalisation.png (heat map of success and violation rates,
@@ -21,10 +21,11 @@ import os
 from collections.abc import Sequence
 from typing import Any
 
-from srlvic import config_checks, records
-from srlvic.cli import LaunchError, check_writable_dir, require, run_app, run_tool
-from srlvic.evaluate import load_trial, refuse_existing
-from srlvic.identity import load_trial_config
+from srlvic.core import records
+from srlvic.run import config_checks
+from srlvic.run.cli import LaunchError, check_writable_dir, require, run_app, run_tool
+from srlvic.run.identity import load_trial_config
+from srlvic.tools.evaluate import load_trial, refuse_existing
 
 CSV, FIGURE = "generalisation.csv", "generalisation.png"
 NAMED_LAYOUTS = ("shape_1", "shape_2", "shape_3", "complex")
@@ -35,7 +36,7 @@ PEG_RADII = (0.005, 0.01, 0.015, 0.02)  # flange diameters 1, 2, 3, 4 cm
 BALL_COUNTS = (0, 1, 3)
 BALL_MASSES = (0.75, 1.5, 2.25)  # half, the trained 1.5 kg (D-CAL-6), 1.5x
 OBSTACLES = ("ball", "box", "bolts")
-# Common start seeds of every condition (srlvic.trainer.evaluate_policy seed_base).
+# Common start seeds of every condition (srlvic.core.trainer.evaluate_policy seed_base).
 SEED_BASE = (2,)
 CONDITION_COLUMNS = ("condition", "factor", "value", "layout", "peg_radius", "obstacle",
                      "ball_count", "ball_mass", "obs_noise")
@@ -85,7 +86,7 @@ def condition_columns(name: str, factor: str, value: Any, cfg) -> dict[str, Any]
 def run_cells(config, agents, cells: list[tuple[str, Any, Any]], episodes: int,
               extra: dict[str, Any] | None = None) -> list[dict[str, Any]]:
     """Episode rows of every (factor, value, validated config) cell, condition columns first."""
-    from srlvic import trainer
+    from srlvic.core import trainer
 
     rows: list[dict[str, Any]] = []
     for factor, value, cfg in cells:

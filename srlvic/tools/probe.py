@@ -10,6 +10,8 @@ probe, start_x, start_y, kx, ky, dpx, dpy, k_norm, dp_norm, risk, force_norm, vi
 probe.csv after training; run on such a trial, the command shows that probe, `--out=FILE`
 writes a new one beside it and `--overwrite` replaces it.
 """
+# For developers: the probe itself (rows, probe.csv) is srlvic.core.probe, part of a trial; this
+# module is the command on a finished trial.
 
 from __future__ import annotations
 
@@ -19,56 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from srlvic import records
-from srlvic.cli import LaunchError, refuse_existing, require, run_app, run_tool
-from srlvic.identity import load_trial
-from tasks.control import denormalise_action
-from tasks.scripted_moves import random_move
-
-PROBE_CSV = "probe.csv"
-PROBE_COLUMNS = (
-    "probe", "start_x", "start_y", "kx", "ky", "dpx", "dpy", "k_norm", "dp_norm", "risk",
-    "force_norm", "violation",
-)
-# Seed purpose of the probe (independent of the trainer's training / evaluation streams).
-_PROBE = 30
-
-
-def probe_rows(
-    config, safety_critic, env, n: int, rng: np.random.Generator,
-    on_progress: Callable[[int], None] | None = None,
-) -> list[dict[str, Any]]:
-    import torch
-
-    from srlvic.obs import ObsScaler
-
-    t = config.task
-    scaler = ObsScaler.from_agent(config.agent)
-    points = np.asarray(env.layout.offline_points(int(config.offline.num_points)), dtype=np.float64)
-    noise = float(config.protocol.probe_noise)
-    rows = []
-    for i in range(int(n)):
-        start = points[rng.integers(len(points))] + rng.uniform(-noise, noise, size=2)
-        obs = env.reset(start_xy=start)
-        action = random_move(rng)
-        with torch.inference_mode():
-            w = torch.as_tensor(ObsScaler.wrench(scaler(obs)), dtype=torch.float32)[None]
-            a = torch.as_tensor(action, dtype=torch.float32)[None]
-            risk = float(safety_critic.risk(w, a)[0])
-        _, _, _, _, info = env.step(action)
-        # The commanded stiffness, before the projection of S12 (S25: the constant K).
-        kx, ky, dpx, dpy = denormalise_action(action, t.k_min, t.k_max, t.dp_max,
-                                              t.constant_stiffness)
-        rows.append({
-            "probe": i, "start_x": float(obs[6]), "start_y": float(obs[7]),
-            "kx": kx, "ky": ky, "dpx": dpx, "dpy": dpy,
-            "k_norm": float(np.hypot(kx, ky)), "dp_norm": float(np.hypot(dpx, dpy)),
-            "risk": risk, "force_norm": float(info["force_norm"]),
-            "violation": bool(info["violation"]),
-        })
-        if on_progress is not None:
-            on_progress(i + 1)
-    return rows
+from srlvic.core.probe import PROBE_CSV, probe_critic
+from srlvic.run.cli import LaunchError, refuse_existing, require, run_app, run_tool
+from srlvic.run.identity import load_trial
 
 
 def probe_run(
@@ -86,24 +41,6 @@ def probe_run(
             "has no safety critic to probe"
         )
     return probe_critic(run, config, agents.safety_critic, n, path, on_progress)
-
-
-def probe_critic(
-    run: str, config, safety_critic, n: int | None = None, path: str | None = None,
-    on_progress: Callable[[int], None] | None = None,
-) -> tuple[str, list[dict[str, Any]]]:
-    """Probes `safety_critic` (a trial's, trained) and writes RUN/probe.csv; the launcher calls
-    it with the trainer's learners before DONE is written (D-REL-5)."""
-    from srlvic import rollout, train_state
-
-    path = os.path.join(run, PROBE_CSV) if path is None else path
-    seed = int(config.seed)
-    env = rollout.make_env(config, train_state.derived_seed(seed, _PROBE))
-    rng = np.random.default_rng(train_state.derived_seed(seed, _PROBE, 1))
-    n = int(config.protocol.probe_actions) if n is None else int(n)
-    rows = probe_rows(config, safety_critic, env, n, rng, on_progress)
-    records.write_csv_atomic(path, rows, PROBE_COLUMNS)
-    return path, rows
 
 
 def _define_flags() -> None:

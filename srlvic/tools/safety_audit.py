@@ -42,8 +42,15 @@ import numpy as np
 import pandas as pd
 
 from analysis import safety
-from srlvic import records
-from srlvic.cli import LaunchError, check_writable_dir, refuse_existing, require, run_app, run_tool
+from srlvic.core import records
+from srlvic.run.cli import (
+    LaunchError,
+    check_writable_dir,
+    refuse_existing,
+    require,
+    run_app,
+    run_tool,
+)
 
 ROWS_CSV, SUMMARY_CSV, CALIBRATION_CSV = "audit_rows.csv", "audit_summary.csv", \
     "audit_calibration.csv"
@@ -89,8 +96,8 @@ class Auditor:
     """Executes the audit's actions from one state and builds its rows."""
 
     def __init__(self, config, agents, grid: np.ndarray):
-        from srlvic.gate import gate_options, make_gate
-        from srlvic.obs import ObsScaler
+        from srlvic.core.gate import gate_options, make_gate
+        from srlvic.core.obs import ObsScaler
 
         a = config.agent
         self.agents, self.grid, self.eps = agents, grid, float(a.eps_risk)
@@ -172,8 +179,8 @@ def pick_record_states(steps: pd.DataFrame, episodes: pd.DataFrame, n: int,
 def audit_records(config, auditor: Auditor, steps: pd.DataFrame,
                   picks: dict[int, list[int]]) -> None:
     """Replays each picked episode on the training env and visits its picked states."""
-    from srlvic import rollout
-    from srlvic.train_state import TRAIN_ENV, derived_seed
+    from srlvic.core import rollout
+    from srlvic.core.seeds import TRAIN_ENV, derived_seed
 
     seed = int(config.seed)
     env = rollout.make_env(config, derived_seed(seed, TRAIN_ENV), training=True)
@@ -196,8 +203,8 @@ def audit_records(config, auditor: Auditor, steps: pd.DataFrame,
 
 def audit_contacts(config, auditor: Auditor, forces: Sequence[float]) -> list[str]:
     """Visits the pressed states; returns the unreached ones ('site@force')."""
-    from srlvic import rollout
-    from srlvic.train_state import derived_seed
+    from srlvic.core import rollout
+    from srlvic.core.seeds import derived_seed
     from tasks import scripted_moves
 
     seed = int(config.seed)
@@ -230,8 +237,8 @@ def buffer_frame(config, run: Path, critic) -> tuple[pd.DataFrame | None, dict[s
     they do not line up with episodes.csv), and Q_risk's AUC on the online / offline data."""
     import torch
 
-    from srlvic import checkpoints
-    from srlvic.train_state import CHECKPOINT
+    from srlvic.core import checkpoints
+    from srlvic.core.train_state import CHECKPOINT
 
     try:
         state = checkpoints.read(run / CHECKPOINT)
@@ -284,8 +291,8 @@ def audit_run(run: str, n_states: int, grid: int, forces: Sequence[float], out: 
     the outputs; returns (out dir, summary). `gate`
     overrides the trial's agent.gate_* keys for the audit's `gate` actions (what a re-check
     would have done with this trial's critic and recovery policy)."""
-    from srlvic import train_state
-    from srlvic.identity import load_trial
+    from srlvic.core import seeds
+    from srlvic.run.identity import load_trial
 
     run_dir = Path(run)
     out_dir = Path(out) if out else run_dir / safety.AUDIT_DIR
@@ -300,7 +307,7 @@ def audit_run(run: str, n_states: int, grid: int, forces: Sequence[float], out: 
     steps = pd.read_csv(run_dir / records.STEPS_CSV)
     episodes = pd.read_csv(run_dir / records.EPISODES_CSV)
     auditor = Auditor(config, agents, grid_actions(grid))
-    rng = np.random.default_rng(train_state.derived_seed(int(config.seed), _AUDIT, 0))
+    rng = np.random.default_rng(seeds.derived_seed(int(config.seed), _AUDIT, 0))
     audit_records(config, auditor, steps, pick_record_states(steps, episodes, n_states, rng))
     unreached = audit_contacts(config, auditor, forces)
     rows = pd.DataFrame(auditor.rows, columns=list(ROW_COLUMNS))

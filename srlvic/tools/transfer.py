@@ -11,9 +11,9 @@ same for TRIAL2: the policy retrained (or trained from scratch) with OU observat
         --config.task.obs_noise.enabled=True
 
 Every test runs with the OU noise off (the deployment brings its own sensor noise, ft_noise) and
-the same start seeds (srlvic.generalise.SEED_BASE). Writes DIR/transfer.csv (one row per episode:
-policy, trial, seed, task, then the condition and S37 columns) and prints success and violations
-before / after per policy and seed; an existing transfer.csv is kept unless --overwrite.
+the same start seeds (srlvic.tools.generalise.SEED_BASE). Writes DIR/transfer.csv (one row per
+episode: policy, trial, seed, task, then the condition and S37 columns) and prints success and
+violations before / after per policy and seed; an existing transfer.csv is kept unless --overwrite.
 """
 
 from __future__ import annotations
@@ -22,10 +22,11 @@ import os
 from collections.abc import Sequence
 from typing import Any
 
-from srlvic import generalise, records
-from srlvic.cli import LaunchError, require, run_app, run_tool
-from srlvic.evaluate import load_trial
-from srlvic.identity import load_trial_config
+from srlvic.core import records
+from srlvic.run.cli import LaunchError, require, run_app, run_tool
+from srlvic.run.identity import load_trial_config
+from srlvic.tools import generalise
+from srlvic.tools.evaluate import load_trial
 
 CSV = "transfer.csv"
 COLUMNS = ("policy", "trial", "task") + generalise.COLUMNS
@@ -92,7 +93,7 @@ def _define_flags() -> None:
 def main(argv: Sequence[str]) -> None:
     from absl import flags
 
-    from srlvic import config_checks
+    from srlvic.run import config_checks
 
     F = flags.FLAGS
 

@@ -12,7 +12,7 @@ Two sources, named in the summary line:
   holds no ball columns); forces, stiffness, target, risk and recovery are the recorded values.
   steps.csv has no row for the start state, so the replay begins after the first action.
 
-Frames are rendered headless through MuJoCo's offscreen renderer (`srlvic.render`: MUJOCO_GL
+Frames are rendered headless through MuJoCo's offscreen renderer (`srlvic.tools.render`: MUJOCO_GL
 chosen automatically, EGL then OSMesa) with the impedance overlays drawn in, and written as MP4
 (imageio + imageio-ffmpeg, H.264) and, with --gif, as a looping GIF. --out defaults to
 `TRIAL_DIR/video_final.mp4` or `video_ep<N>.mp4`, where `analysis.report` links it; an existing
@@ -35,10 +35,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from srlvic import config_checks, records
-from srlvic.cli import LaunchError, check_writable_dir, fail, require, run_app
-from srlvic.evaluate import apply_layout, load_trial, refuse_existing
-from srlvic.identity import load_trial_config
+from srlvic.core import records
+from srlvic.run import config_checks
+from srlvic.run.cli import LaunchError, check_writable_dir, fail, require, run_app
+from srlvic.run.identity import load_trial_config
+from srlvic.tools.evaluate import apply_layout, load_trial, refuse_existing
 
 ENDS = (("success", "success: goal reached"), ("violation", "violation: |F| over the limit"),
         ("left_entrance", "left through the entrance"))
@@ -112,7 +113,7 @@ def check_source(run: str, config, episode: str | int, layout: str | None):
     """LaunchError unless the episode can be rendered: a finished trial's final checkpoint for
     'final' (its agents are returned), the episode's rows in steps.csv for N (on the trial's own
     layout; None is returned)."""
-    from srlvic import checkpoints, trainer
+    from srlvic.core import checkpoints, trainer
 
     if episode == "final":
         if not checkpoints.existing(Path(run) / trainer.CHECKPOINT):
@@ -136,8 +137,8 @@ def policy_frames(config, agents, env) -> tuple[list, str]:
     """Frames of one deterministic test episode of the final model (see the docstring)."""
     import numpy as np
 
-    from srlvic import trainer
-    from srlvic.render import Frame
+    from srlvic.core import trainer
+    from srlvic.tools.render import Frame
 
     states: list[dict[str, Any]] = []
 
@@ -162,7 +163,7 @@ def policy_frames(config, agents, env) -> tuple[list, str]:
 
 def replay_frames(run: str, config, episode: int) -> tuple[list, str]:
     """Frames of a kinematic replay of recorded training episode `episode` (see the docstring)."""
-    from srlvic.render import Frame
+    from srlvic.tools.render import Frame
 
     rows = recorded_episodes(run)[episode]
     outcome = {int(float(r["episode"])): r for r in records.read_csv_rows(
@@ -236,7 +237,8 @@ def make_video(run: str, episode: str | int, out: str | None = None, gif: str | 
     agents = check_source(run, config, episode, layout)
     out = out or default_out(run, episode)
     check_outputs(out, gif, overwrite)
-    from srlvic import render, trainer
+    from srlvic.core import trainer
+    from srlvic.tools import render
 
     try:
         backend = render.choose_gl()

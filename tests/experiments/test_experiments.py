@@ -13,7 +13,7 @@ import sys
 import pytest
 
 from experiments import base, variants
-from srlvic import config_checks, identity
+from srlvic.run import config_checks, identity
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 

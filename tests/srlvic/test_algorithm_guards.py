@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from srlvic import rollout, trainer
-from srlvic.obs import ObsScaler
-from srlvic.train_state import TrainState
+from srlvic.core import rollout, trainer
+from srlvic.core.obs import ObsScaler
+from srlvic.core.train_state import TrainState
 from tests.srlvic.test_trainer import smoke_config
 
 

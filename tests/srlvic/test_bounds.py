@@ -13,8 +13,8 @@ import time
 import pytest
 
 from experiments import srl_vic, std_rl_vic
-from srlvic import bounds, cli, config_checks, identity, launch, study
-from srlvic.train_state import TrainState
+from srlvic.core.train_state import TrainState
+from srlvic.run import bounds, cli, config_checks, identity, plan, study
 from tasks import layouts
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -33,11 +33,11 @@ def _one_error(out: subprocess.CompletedProcess) -> str:
 
 # -- seeds ----------------------------------------------------------------------------------------
 def test_seed_ranges_are_bounded():
-    assert launch.parse_seeds(f"0-{bounds.MAX_SEEDS - 1}")[-1] == bounds.MAX_SEEDS - 1
+    assert plan.parse_seeds(f"0-{bounds.MAX_SEEDS - 1}")[-1] == bounds.MAX_SEEDS - 1
     for text in (f"0-{bounds.MAX_SEEDS}", "0-600,700-1300", "0-100000000000"):
         start = time.perf_counter()
         with pytest.raises(cli.LaunchError, match=f"{bounds.MAX_SEEDS} seeds at most"):
-            launch.parse_seeds(text)
+            plan.parse_seeds(text)
         assert time.perf_counter() - start < 1.0  # counted, never expanded
 
 

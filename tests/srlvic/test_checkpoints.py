@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from experiments import srl_vic
-from srlvic import checkpoints, train_state
+from srlvic.core import checkpoints, train_state
 
 
 def _state(episode: int) -> train_state.TrainState:

@@ -1,4 +1,4 @@
-"""S38: the tools' flag checks are absl validators (srlvic.cli.require, lower_bound=), and what
+"""S38: the tools' flag checks are absl validators (srlvic.run.cli.require, lower_bound=), and what
 they find is one line, exit 2, before any work."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from srlvic import cli
+from srlvic.run import cli
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 

@@ -11,7 +11,7 @@ import sys
 import pytest
 
 from experiments import base, srl_vic
-from srlvic import config_checks
+from srlvic.run import config_checks
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SMOKE = os.path.join(ROOT, "experiments", "srl_vic.py") + ":smoke"
@@ -58,7 +58,7 @@ BAD = [
     ("--seeds=2-0", "--seeds"),
     ("--seeds=a", "--seeds"),
     ("--launcher=slurm", "slurm_partition"),
-    # absl validators (srlvic.cli.require, lower_bound=): absl's "flag " prefix dropped
+    # absl validators (srlvic.run.cli.require, lower_bound=): absl's "flag " prefix dropped
     ("--workdir=", "--workdir: required (root of the run directories)"),
     ("--workers=-1", "--workers=-1: -1 is not a non-negative integer"),
     ("--slurm_cpus=0", "--slurm_cpus=0: 0 is not a positive integer"),

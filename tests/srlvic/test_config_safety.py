@@ -1,10 +1,10 @@
-"""The config rules of the safety-layer and offline-data options (srlvic/config_safety.py,
+"""The config rules of the safety-layer and offline-data options (srlvic/run/config_safety.py,
 D-SAFE-1..4, D-LEARN-5)."""
 
 import pytest
 
 from experiments import srl_vic
-from srlvic import config_checks, config_safety
+from srlvic.run import config_checks, config_safety
 
 
 def _validate(**values):

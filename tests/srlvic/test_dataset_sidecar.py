@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from experiments import srl_vic
-from srlvic import launch, offline, rollout
+from srlvic.core import offline, rollout
+from srlvic.run import plan
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 TRANSITIONS = 60
@@ -24,7 +25,7 @@ TRANSITIONS = 60
 def _config():
     config = srl_vic.get_config("smoke")
     config.offline.transitions = TRANSITIONS
-    launch.resolve_scenario(config, {})
+    plan.resolve_scenario(config, {})
     return config
 
 

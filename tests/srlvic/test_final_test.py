@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 import torch
 
-from srlvic import records, rollout, train_state, trainer
+from srlvic.core import records, rollout, train_state, trainer
 from tests.srlvic.test_trainer import _check_rows, smoke_config
 
 

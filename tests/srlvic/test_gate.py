@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from srlvic.gate import PassThroughGate, RiskGate, make_gate
+from srlvic.core.gate import PassThroughGate, RiskGate, make_gate
 
 
 class StubCritic:
@@ -86,7 +86,7 @@ def _risks(critic, obs, actions):
 
 
 def test_fixed_candidates():
-    from srlvic.gate import fixed_candidates
+    from srlvic.core.gate import fixed_candidates
 
     c = fixed_candidates(16, 0.3)
     assert c.shape == (14, 4) and np.array_equal(c[0], [-1.0, -1.0, 0.0, 0.0])  # hold still
@@ -96,7 +96,7 @@ def test_fixed_candidates():
 
 @pytest.mark.parametrize("seed", range(4))
 def test_least_risky_fallback_never_executes_a_riskier_candidate(seed):
-    from srlvic.gate import GateOptions, fixed_candidates
+    from srlvic.core.gate import GateOptions, fixed_candidates
 
     critic, rec = _real(seed)
     rng = np.random.default_rng(seed)
@@ -127,7 +127,7 @@ def test_least_risky_fallback_never_executes_a_riskier_candidate(seed):
 
 
 def test_along_force_fallback_moves_with_the_measured_force():
-    from srlvic.gate import GateOptions
+    from srlvic.core.gate import GateOptions
 
     critic, rec = _real()
     obs = np.zeros(9, dtype=np.float32)
@@ -147,7 +147,7 @@ def test_along_force_fallback_moves_with_the_measured_force():
 
 def test_gate_options_of_a_config():
     from experiments.base import agent_config
-    from srlvic.gate import GateOptions, gate_options
+    from srlvic.core.gate import GateOptions, gate_options
 
     a = agent_config()
     assert gate_options(a) == GateOptions() and not gate_options(a).recheck
@@ -162,7 +162,7 @@ def test_gate_options_of_a_config():
 
 # -- D-SAFE-9: the gate's relief ---------------------------------------------------------------
 def test_relieve_takes_out_the_move_into_the_force_only():
-    from srlvic.gate import relieve
+    from srlvic.core.gate import relieve
 
     f = np.array([0.0, 0.5])  # scaled: 5 N on the peg along +y (the contact is on its -y side)
     into = np.array([0.3, -0.2, 0.4, -0.6])
@@ -178,7 +178,7 @@ def test_relieve_takes_out_the_move_into_the_force_only():
 
 
 def test_gate_relieves_only_what_it_hands_out_instead_of_the_task_action():
-    from srlvic.gate import GateOptions
+    from srlvic.core.gate import GateOptions
 
     obs = np.zeros(9, dtype=np.float32)
     obs[0] = -0.5  # 5 N along -x; the stub recovery's move (0.1, -0.1) points into it
@@ -196,8 +196,8 @@ def test_a_relieved_push_into_a_wall_lets_the_force_fall_in_the_simulator():
     """Real physics: the peg pressed into a wall at 10 N; a k_max push further into it holds
     the force, the same push relieved by the gate lets it fall."""
     from experiments import srl_vic
-    from srlvic import rollout
-    from srlvic.gate import relieve
+    from srlvic.core import rollout
+    from srlvic.core.gate import relieve
     from tasks import scripted_moves, snapshot
 
     config = srl_vic.get_config("smoke")

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from srlvic import generalise, transfer
+from srlvic.tools import generalise, transfer
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SMOKE = os.path.join(ROOT, "experiments", "srl_vic.py") + ":smoke"

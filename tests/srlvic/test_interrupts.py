@@ -27,7 +27,7 @@ def _cmd(workdir: Path, *args: str, module: str = "srlvic.launch") -> list[str]:
 def _default_signals() -> None:
     """The launcher as started from a terminal: SIGINT and SIGTERM at their defaults. A test run
     started in the background of a non-interactive shell inherits SIGINT ignored, and a process
-    started with SIGINT ignored keeps it so (srlvic.interrupt.install, as Python does)."""
+    started with SIGINT ignored keeps it so (srlvic.run.interrupt.install, as Python does)."""
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_DFL)
 
@@ -142,7 +142,7 @@ def test_a_signal_stops_a_single_trial_with_one_line(tmp_path, sig):
                          "checkpoint"), lines
     assert not any("Traceback" in ln for ln in lines)
     assert not (trial / "LOCK").exists() and not (trial / "DONE").exists()
-    assert f"WARNING srlvic.launchers: interrupted by {name}" in (trial / "log.txt").read_text()
+    assert f"WARNING srlvic.run.launchers: interrupted by {name}" in (trial / "log.txt").read_text()
 
 
 @pytest.mark.slow

@@ -15,7 +15,7 @@ import time
 import pytest
 
 from experiments import srl_vic
-from srlvic import cli, identity, launch
+from srlvic.run import cli, identity, plan
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SMOKE = os.path.join(ROOT, "experiments", "srl_vic.py") + ":smoke"
@@ -26,25 +26,25 @@ SMOKE = os.path.join(ROOT, "experiments", "srl_vic.py") + ":smoke"
     "text,seeds", [("0", [0]), ("0,1,2", [0, 1, 2]), ("0-2", [0, 1, 2]), ("3-4,7", [3, 4, 7])]
 )
 def test_parse_seeds(text, seeds):
-    assert launch.parse_seeds(text) == seeds
+    assert plan.parse_seeds(text) == seeds
 
 
 @pytest.mark.parametrize("text", ["", "a", "2-0", "0,0", "-1", "1-", "0-2,1"])
 def test_parse_seeds_refuses(text):
     with pytest.raises(cli.LaunchError, match="--seeds"):
-        launch.parse_seeds(text)
+        plan.parse_seeds(text)
 
 
 def test_config_hash_is_stable_and_includes_the_seed():
     a, b = srl_vic.get_config("smoke"), srl_vic.get_config("smoke")
     assert identity.config_hash(a) == identity.config_hash(b)
-    assert identity.config_hash(launch.with_seed(a, 1)) != identity.config_hash(a)
+    assert identity.config_hash(plan.with_seed(a, 1)) != identity.config_hash(a)
     b.agent.lr = 1e-3
     assert identity.config_hash(b) != identity.config_hash(a)
 
 
 def test_run_record_round_trips(tmp_path):
-    config = launch.with_seed(srl_vic.get_config("smoke"), 4)
+    config = plan.with_seed(srl_vic.get_config("smoke"), 4)
     identity.prepare_trial(config, str(tmp_path))
     record = json.loads((tmp_path / "config.json").read_text())
     assert record["config_hash"] == identity.config_hash(config)
@@ -55,7 +55,7 @@ def test_run_record_round_trips(tmp_path):
 
 
 def test_trial_dir_is_name_and_seed():
-    config = launch.with_seed(srl_vic.get_config("quick"), 2)
+    config = plan.with_seed(srl_vic.get_config("quick"), 2)
     assert identity.trial_dir("runs", config) == os.path.join("runs", "srl_vic-quick", "seed_2")
 
 
@@ -155,7 +155,7 @@ def test_relaunch_with_another_config_is_refused(pool_batch, dataset_dir):
 
 @pytest.mark.slow
 def test_interrupted_trial_resumes_to_the_same_records(tmp_path, pool_batch, dataset_dir):
-    from srlvic import trainer
+    from srlvic.core import trainer
 
     config = srl_vic.get_config("smoke")
     config.offline.dataset_dir = str(dataset_dir)
@@ -179,7 +179,7 @@ def test_analysis_hashes_config_json_like_the_launcher(tmp_path):
     """analysis.load re-implements config_hash (it may not import srlvic): both must agree."""
     from analysis.load import config_hash as analysis_hash
 
-    config = launch.with_seed(srl_vic.get_config("quick"), 1)
+    config = plan.with_seed(srl_vic.get_config("quick"), 1)
     identity.prepare_trial(config, str(tmp_path))
     record = json.loads((tmp_path / "config.json").read_text())
     assert analysis_hash(record["config"]) == record["config_hash"] == identity.config_hash(config)

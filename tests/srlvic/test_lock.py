@@ -12,7 +12,7 @@ import sys
 import pytest
 
 from experiments import srl_vic
-from srlvic import identity, lock
+from srlvic.run import identity, lock
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SMOKE = os.path.join(ROOT, "experiments", "srl_vic.py") + ":smoke"

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from srlvic.obs import ObsScaler
+from srlvic.core.obs import ObsScaler
 
 
 def test_scaling_and_wrench():

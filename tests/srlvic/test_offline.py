@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from experiments import base
-from srlvic import offline
+from srlvic.core import offline
 from tasks import scripted_moves
 
 
@@ -87,8 +87,8 @@ def test_collect_cache_and_pretrain(tmp_path):
     # S22: pre-training on the real learners and ConstraintBuffer (uniform batches: the tiny
     # dataset need not hold violations).
     from srlvic import agents as agents_mod
-    from srlvic.obs import ObsScaler
-    from srlvic.replay import ConstraintBuffer
+    from srlvic.core.obs import ObsScaler
+    from srlvic.core.replay import ConstraintBuffer
 
     config.agent.hidden = config.agent.risk_hidden = 16
     config.agent.recovery_hidden = 16

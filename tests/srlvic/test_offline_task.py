@@ -14,8 +14,8 @@ import pandas as pd
 import pytest
 
 from experiments import base
-from srlvic import offline, train_state, trainer
-from srlvic.obs import ObsScaler
+from srlvic.core import offline, train_state, trainer
+from srlvic.core.obs import ObsScaler
 from tasks import scripted_moves
 from tasks.env import MazeEnv
 from tests.srlvic.test_resume import Killed, kill_after

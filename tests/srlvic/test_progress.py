@@ -13,7 +13,7 @@ import pytest
 
 from analysis.clihelp import nearest, plain
 from experiments import srl_vic
-from srlvic import progress
+from srlvic.run import progress
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SMOKE = os.path.join(ROOT, "experiments", "srl_vic.py") + ":smoke"

@@ -8,7 +8,7 @@ import os
 import pandas as pd
 import pytest
 
-from srlvic import records
+from srlvic.core import records
 
 
 def _episode(i: int) -> dict:

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from srlvic.replay import ConstraintBuffer, MixedReplayBuffer, ReplayBuffer
+from srlvic.core.replay import ConstraintBuffer, MixedReplayBuffer, ReplayBuffer
 
 
 def _fill(buf, n, cost_every=None, start=0):

@@ -16,7 +16,8 @@ import sys
 
 import pytest
 
-from srlvic import identity, numerics
+from srlvic.core import numerics
+from srlvic.run import identity
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SMOKE = os.path.join(ROOT, "experiments", "srl_vic.py") + ":smoke"
@@ -27,7 +28,7 @@ PRETRAIN = """
 import sys
 from pathlib import Path
 from experiments import srl_vic
-from srlvic import numerics
+from srlvic.core import numerics
 out, repro, datasets = Path(sys.argv[1]), sys.argv[2] == "1", sys.argv[3]
 config = srl_vic.get_config("quick")
 config.agent.reproducible = repro
@@ -36,8 +37,8 @@ config.offline.pretrain_updates = 200
 config.offline.dataset_dir = datasets
 numerics.prepare(config.agent)
 import torch
-from srlvic import offline
-from srlvic.train_state import TrainState
+from srlvic.core import offline
+from srlvic.core.train_state import TrainState
 torch.manual_seed(0)
 out.mkdir(parents=True, exist_ok=True)
 offline.offline_stage(config, out, TrainState(config), lambda name, info: None)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from srlvic import train_state, trainer
+from srlvic.core import train_state, trainer
 from tests.srlvic.test_trainer import smoke_config
 
 FILES = ("episodes.csv", "evals.csv", "evaluation.csv", "steps.csv", "pretrain.csv")

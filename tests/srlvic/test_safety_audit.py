@@ -14,7 +14,7 @@ import pytest
 
 from analysis import safety
 from experiments.base import task_config
-from srlvic import safety_audit
+from srlvic.tools import safety_audit
 from tasks.control import denormalise_action, stiffness_projection
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

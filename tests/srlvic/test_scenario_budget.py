@@ -9,7 +9,7 @@ import sys
 import pandas as pd
 import pytest
 
-from srlvic import trainer
+from srlvic.core import trainer
 from tests.srlvic.test_trainer import smoke_config
 
 

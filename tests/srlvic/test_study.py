@@ -11,9 +11,8 @@ from pathlib import Path
 import ml_collections
 import pytest
 
-from srlvic import cli
-from srlvic import launch as L
-from srlvic import study as S
+from srlvic.run import cli, plan
+from srlvic.run import study as S
 
 STUDIES = sorted(p.stem for p in Path("experiments/studies").glob("[a-z]*.py"))
 
@@ -67,7 +66,7 @@ def test_every_study_file_resolves_validated(stem, tmp_path):
     for variant in ("", ":smoke"):
         study = S.load_study(f"experiments/studies/{stem}.py{variant}")
         trials = S.resolve_trials(study, str(tmp_path), {})
-        assert len(trials) == len(study["experiments"]) * len(L.parse_seeds(study["seeds"]))
+        assert len(trials) == len(study["experiments"]) * len(plan.parse_seeds(study["seeds"]))
         stems = {S.entry_parts(e)[0] for e in study["experiments"]}
         assert {c.name.split("-")[0] for c, _, _ in trials} == stems
         assert all(state == "new" for *_, state in trials)
@@ -91,7 +90,7 @@ def test_committed_study_trials_are_not_mixed_with_todays_task():
     resumed or counted as finished."""
     import json
 
-    from srlvic import identity
+    from srlvic.run import identity
 
     runs = "results/quick/progress"
     for cfg_file in sorted(glob.glob(f"{runs}/*/seed_*/config.json")):

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch
 
-from srlvic import identity
+from srlvic.run import identity
 from tests.srlvic.test_config_checks import SHAPE_1, layout_file  # noqa: F401 (a fixture)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -159,8 +159,8 @@ def test_probe_csv_columns_and_determinism(trial):
 
 
 def test_export_torchscript_with_contract(trial, tmp_path):
-    from srlvic import train_state
-    from srlvic.obs import ObsScaler
+    from srlvic.core import train_state
+    from srlvic.core.obs import ObsScaler
 
     out = tmp_path / "policy.pt"
     result = _tool("srlvic.export", f"--run={trial}", f"--out={out}")

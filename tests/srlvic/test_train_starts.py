@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from srlvic import rollout, trainer
+from srlvic.core import rollout, trainer
 from tests.srlvic.test_trainer import smoke_config
 
 

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from experiments import base
-from srlvic import records, train_state, trainer
+from srlvic.core import records, train_state, trainer
 
 
 def smoke_config(dataset_dir, episodes: int = 3, algorithm: str = "recovery_rl"):

@@ -9,7 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from srlvic import render, trainer, video
+from srlvic.core import trainer
+from srlvic.tools import render, video
 from tests.srlvic.test_trainer import smoke_config
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

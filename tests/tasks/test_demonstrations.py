@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from experiments import srl_vic
-from srlvic import offline, rollout
+from srlvic.core import offline, rollout
 from tasks.demonstrations import demonstrations
 
 

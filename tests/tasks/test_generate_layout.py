@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from srlvic import config_checks
+from srlvic.run import config_checks
 from tasks import generate_layout as gen
 from tasks.follow import follow
 from tasks.generate_layout import load_layout

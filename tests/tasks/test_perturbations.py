@@ -7,7 +7,7 @@ import copy
 import numpy as np
 import pytest
 
-from srlvic import config_checks
+from srlvic.run import config_checks
 from tasks import perturbations
 from tasks.env import MazeEnv
 
