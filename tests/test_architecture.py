@@ -188,8 +188,10 @@ def test_the_layer_check_can_fail(tmp_path):
     ]
     (tmp_path / "srlvic/run/launch.py").write_text("")
     (tmp_path / "srlvic/launch.py").write_text("import os\nfrom srlvic.run.launch import run\n")
-    assert "srlvic/launch.py: os (an entry point imports only srlvic.run.launch)" in (
-        layer_violations(tmp_path))
+    (tmp_path / "srlvic/__init__.py").write_text("from srlvic.core import a\n")
+    found = layer_violations(tmp_path)
+    assert "srlvic/launch.py: os (an entry point imports only srlvic.run.launch)" in found
+    assert "srlvic/__init__.py: srlvic.core.a (the package's __init__ imports nothing)" in found
 
 
 def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
