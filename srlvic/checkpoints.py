@@ -10,10 +10,12 @@ version, a state that does not fit) is named in one warning line and skipped, an
 is moved aside (`latest.pt.damaged`) so the next save cannot rotate it over the good previous.pt.
 If checkpoints exist but none is usable, `CheckpointError` says what to do.
 
-Loading uses `torch.load(weights_only=True)`: tensors, plain containers and numbers load as they
-are, and the replay buffers' numpy arrays need numpy's array reconstruction and its plain numeric
-dtypes, which are allow-listed here (`SAFE_GLOBALS`); no other callable can run while a checkpoint
-unpickles.
+Loading uses `torch.load(weights_only=True)` with no allow-list: a checkpoint holds only tensors,
+plain containers, strings and numbers, so no callable can run while it unpickles. State that lives
+in numpy (the replay buffers, the numpy RNG states) is written as tensors (`to_tensors`: same dtype,
+shape and values, bool and integer arrays included) and turned back by its owner (`to_arrays`).
+A checkpoint of the older format (numpy arrays pickled inside, before D-REL-11) is damaged as
+"another format version": it cannot resume, the trial is rerun.
 """
 
 from __future__ import annotations
@@ -33,20 +35,9 @@ LATEST = "latest.pt"
 PREVIOUS = "previous.pt"
 DAMAGED_SUFFIX = ".damaged"
 REQUIRED_KEYS = ("version", "agents", "counters")
-
-try:  # numpy >= 2
-    from numpy._core.multiarray import _reconstruct
-except ImportError:  # numpy 1.x
-    from numpy.core.multiarray import _reconstruct
-
-# What a numpy array of plain numbers needs to unpickle (ndarray.__reduce__): nothing executable.
-SAFE_GLOBALS = [
-    _reconstruct, np.ndarray, np.dtype, bytes,
-    *(getattr(np.dtypes, name) for name in (
-        "Float16DType", "Float32DType", "Float64DType", "Int8DType", "Int16DType", "Int32DType",
-        "Int64DType", "UInt8DType", "UInt16DType", "UInt32DType", "UInt64DType", "BoolDType",
-    ) if hasattr(np, "dtypes") and hasattr(np.dtypes, name)),
-]
+# The reason for a checkpoint of the format before D-REL-11: numpy arrays pickled inside.
+OLD_FORMAT = ("another format version (numpy arrays inside), written by an older srlvic: "
+              "rerun the trial")
 
 
 class CheckpointError(RuntimeError):
@@ -59,6 +50,31 @@ class DamagedCheckpoint(ValueError):
 
 def previous_path(latest: str | os.PathLike) -> Path:
     return Path(latest).with_name(PREVIOUS)
+
+
+def to_tensors(tree: Any) -> Any:
+    """`tree` with each numpy array a torch tensor of its dtype, shape and values (a numpy scalar
+    a Python number); dicts, lists and tuples are walked, anything else is kept."""
+    if isinstance(tree, np.ndarray):
+        return torch.from_numpy(np.require(tree, requirements="CW"))  # copies only if it must
+    if isinstance(tree, np.generic):
+        return tree.item()
+    if isinstance(tree, dict):
+        return {k: to_tensors(v) for k, v in tree.items()}
+    if isinstance(tree, (list, tuple)):
+        return type(tree)(to_tensors(v) for v in tree)
+    return tree
+
+
+def to_arrays(tree: Any) -> Any:
+    """The inverse of `to_tensors` for state that lives in numpy: each tensor a numpy array."""
+    if isinstance(tree, torch.Tensor):
+        return tree.detach().cpu().numpy()
+    if isinstance(tree, dict):
+        return {k: to_arrays(v) for k, v in tree.items()}
+    if isinstance(tree, (list, tuple)):
+        return type(tree)(to_arrays(v) for v in tree)
+    return tree
 
 
 def save(latest: str | os.PathLike, state_dict: dict) -> None:
@@ -85,16 +101,27 @@ def _reason(path: Path, err: BaseException) -> str:
         pass
     text = " ".join(str(err).split()) or type(err).__name__
     if "weights only" in text.lower() or "WeightsUnpickler" in text:
-        return "not a plain checkpoint (it asks to run code when loaded)"
+        return OLD_FORMAT if _numpy_pickled(path, text) else (
+            "not a plain checkpoint (it asks to run code when loaded)")
     return f"{type(err).__name__}: {text[:160]}"
+
+
+def _numpy_pickled(path: Path, text: str) -> bool:
+    """Whether the globals the file asks for are numpy's alone (a checkpoint of the old format)."""
+    try:
+        names = torch.serialization.get_unsafe_globals_in_checkpoint(path)  # torch >= 2.5
+    except Exception:  # an older torch: the error names the first global refused
+        return "GLOBAL numpy." in text
+    numpy = [name for name in names if name.split(".")[0] == "numpy"]
+    # An empty array pickles its data as bytes.
+    return bool(numpy) and all(name in numpy or name == "builtins.bytes" for name in names)
 
 
 def read(path: str | os.PathLike) -> dict:
     """The state dict of one checkpoint file; DamagedCheckpoint (with the reason) if unusable."""
     path = Path(path)
     try:
-        with torch.serialization.safe_globals(SAFE_GLOBALS):
-            state = torch.load(path, map_location="cpu", weights_only=True)
+        state = torch.load(path, map_location="cpu", weights_only=True)
     except FileNotFoundError:
         raise DamagedCheckpoint("missing") from None
     except Exception as err:  # torch raises RuntimeError, UnpicklingError, EOFError, ...

@@ -235,9 +235,9 @@ def buffer_frame(config, run: Path, critic) -> tuple[pd.DataFrame | None, dict[s
 
     try:
         state = checkpoints.read(run / CHECKPOINT)
-    except checkpoints.CheckpointError as e:
+    except (checkpoints.CheckpointError, checkpoints.DamagedCheckpoint) as e:
         return None, {"buffer_note": f"checkpoint unreadable: {e}"}
-    cb, tb = state["constraint_buffer"], state["task_buffer"]
+    cb, tb = (checkpoints.to_arrays(state[k]) for k in ("constraint_buffer", "task_buffer"))
     off, size = int(state["counters"]["offline_transitions"]), int(cb["size"])
     lengths = pd.read_csv(run / records.EPISODES_CSV)["steps"].to_numpy()
     if int(cb["ptr"]) != size % int(cb["capacity"]) or size - off != int(lengths.sum()) \

@@ -1,6 +1,7 @@
 """The training state of one trial (brax style): one object that holds everything a trial needs
 to continue exactly -- learners and optimisers, both buffers (S16), every RNG and the counters --
-and whose `state_dict()` is the checkpoint (`srlvic.checkpoints`: atomic, last two kept).
+and whose `state_dict()` is the checkpoint (`srlvic.checkpoints`: atomic, last two kept; the
+numpy parts, `NUMPY_PARTS`, as tensors, so that it loads weights-only with no allow-list, D-REL-11).
 
 Every seed is derived from the one trial seed and a purpose (`derived_seed`), so the streams of
 training, evaluation, warm-up actions, network initialisation and batch sampling are independent.
@@ -28,7 +29,9 @@ OBS_DIM = 9
 ACT_DIM = 4
 CHECKPOINT = "checkpoints/latest.pt"  # and checkpoints/previous.pt, the one before (checkpoints)
 DONE = "DONE"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2  # 2: numpy state as tensors, weights-only without an allow-list (D-REL-11)
+# The parts of the checkpoint that live in numpy: tensors on disk (checkpoints.to_tensors).
+NUMPY_PARTS = ("task_buffer", "constraint_buffer", "rng", "batch_rng")
 
 # Purposes of the seeds derived from the one trial seed (np.random.SeedSequence entropy suffix).
 TRAIN_ENV, EVAL_ENV, NUMPY, AGENTS, BATCHES = range(5)
@@ -107,7 +110,7 @@ class TrainState:
         self.counters = Counters()
 
     def state_dict(self) -> dict:
-        return {
+        state = {
             "version": CHECKPOINT_VERSION,
             "agents": self.agents.state_dict(),
             "task_buffer": self.task_buffer.state_dict(),
@@ -119,10 +122,16 @@ class TrainState:
             "torch_rng": torch.get_rng_state(),
             "counters": asdict(self.counters),
         }
+        return {k: checkpoints.to_tensors(v) if k in NUMPY_PARTS else v for k, v in state.items()}
 
     def load_state_dict(self, state: dict) -> None:
-        if state.get("version") != CHECKPOINT_VERSION:
-            raise ValueError(f"checkpoint version {state.get('version')} != {CHECKPOINT_VERSION}")
+        version = state.get("version")
+        if version != CHECKPOINT_VERSION:
+            older = isinstance(version, int) and version < CHECKPOINT_VERSION
+            raise checkpoints.DamagedCheckpoint(
+                f"another format version ({version}, not {CHECKPOINT_VERSION}), written by "
+                f"{'an older' if older else 'another'} srlvic: rerun the trial")
+        state = {k: checkpoints.to_arrays(v) if k in NUMPY_PARTS else v for k, v in state.items()}
         self.agents.load_state_dict(state["agents"])
         self.task_buffer.load_state_dict(state["task_buffer"])
         if self.constraint_buffer is not None:
