@@ -7,7 +7,9 @@ Definitions (shared by the audit tool and the report):
 - An action is taken **in contact** when |F| before it is at least IN_CONTACT_N.
 - A recovery action **relieves** contact when |F| after it is lower than before; it points
   **into the contact** when its move has a negative dot product with the measured force before
-  it (the force the environment exerts on the peg points away from the contact).
+  it (the force the environment exerts on the peg points away from the contact), below -INTO_TOL
+  (unit move x N), so that a move along the contact to float precision (the gate's relief,
+  D-SAFE-9) is not counted as one.
 - A **trap** is a run of consecutive recovery actions in one episode (TRAP_RUN or more: a trap
   counted in `traps`).
 - A violation is **caused by recovery** when the violating action (the last step of a violating
@@ -35,6 +37,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 IN_CONTACT_N = 1.0
+INTO_TOL = 1e-9
 TRAP_RUN = 20
 AUDIT_DIR = "safety_audit"  # under a trial directory: where the audit writes by default
 SUMMARY_JSON = "audit_summary.json"
@@ -104,6 +107,11 @@ def steps_frame(steps: pd.DataFrame, episodes: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+def into_contact(dpx, dpy, fx, fy):
+    """Whether each move (dpx, dpy) points into the contact of the force (fx, fy) before it."""
+    return dpx * fx + dpy * fy < -INTO_TOL
+
+
 def _runs(flags: pd.Series) -> list[int]:
     """Lengths of the runs of True in one episode's recovery flags."""
     runs, n = [], 0
@@ -119,7 +127,8 @@ def _runs(flags: pd.Series) -> list[int]:
 def record_figures(frame: pd.DataFrame) -> dict[str, Any]:
     """The safety layer's figures of one trial's per-step frame (definitions above)."""
     contact = frame[frame["recovery"] & (frame["f_before"] >= IN_CONTACT_N)]
-    into = (contact["dpx"] * contact["fx_before"] + contact["dpy"] * contact["fy_before"]) < 0
+    into = into_contact(contact["dpx"], contact["dpy"], contact["fx_before"],
+                        contact["fy_before"])
     runs = {int(ep): _runs(g.sort_values("step")["recovery"]) for ep, g in
             frame.groupby("episode")}
     all_runs = [r for rs in runs.values() for r in rs]

@@ -225,6 +225,9 @@ def agent_config() -> ml_collections.ConfigDict:
     # D-SAFE-9: in contact (|F_xy| >= 1 N) the gate takes out of the recovery (or fallback) action
     # the part of its move that points into the measured force (False = Recovery RL).
     a.gate_relieve = False
+    # D-SAFE-9: with gate_relieve, the least part of the relieved move along the measured force
+    # (normalised; 0 = only the part into the force is taken out, 0.3 = backs off >= 9 mm).
+    a.gate_relieve_retreat = 0.0
     a.torch_threads = 1
     # D-PERF-1: run every learner update (SAC; Q_risk + recovery) as one torch.compile graph
     # (srlvic/agents/gradient.py) once the learner has made `compile_after` eager updates, so a run

@@ -36,6 +36,7 @@ RULES = {
     else "must be a number >= 0 (0 = Recovery RL's loss, no relief term)",
     "agent.gate_recheck": lambda v: None if isinstance(v, bool) else "must be True or False",
     "agent.gate_relieve": lambda v: None if isinstance(v, bool) else "must be True or False",
+    "agent.gate_relieve_retreat": _share,
     "agent.gate_fallback": _choice("least_risky", "along_force"),
     "agent.gate_candidates": lambda v: None if isinstance(v, int) and not isinstance(v, bool)
     and v >= 2 else "must be an integer >= 2 (the recovery and the task action at least)",

@@ -19,10 +19,12 @@ fallback `agent.gate_fallback` instead:
 Relief (D-SAFE-9, `agent.gate_relieve`; off = Recovery RL): in contact (|F_xy| at least 1 N,
 the audit's definition), the gate takes out of the action it hands out instead of the task's
 (recovery or fallback) the part of its move that points into the measured force:
-dP <- dP - min(0, dP . F_hat) F_hat, stiffness unchanged, then scaled back into [-1, 1] if it left
-it (scaling keeps the move's zero part into the force; clipping would not). A move along the wall or away from it
-passes as it is; one into the wall keeps only its part along the wall. The recovery policy still
-chooses; the gate keeps it from pressing.
+dP <- dP - min(0, dP . F_hat) F_hat, stiffness unchanged, then scaled back into [-1, 1] if it
+left it (scaling keeps the move's zero part into the force; clipping would not). A move along
+the wall or away from it passes as it is; one into the wall keeps only its part along the wall. The recovery policy still
+chooses; the gate keeps it from pressing. With a retreat r > 0 (`agent.gate_relieve_retreat`) the
+relieved move also backs off: its part along the force is at least r (normalised units), so a
+move that only slides along a contact, or holds, leaves it.
 `RiskGate.last` names what the last call executed: 'task', 'recovery' or 'fallback'.
 
 `PassThroughGate` (Std_RL-VIC, S24) always executes the task action. Given a safety critic it still
@@ -50,6 +52,7 @@ class GateOptions(NamedTuple):
     candidates: int = 16
     step: float = 0.3
     relieve: bool = False  # D-SAFE-9
+    retreat: float = 0.0  # D-SAFE-9: the least part of a relieved move along the force
     contact_scaled: float = 0.1  # the contact threshold in scaled units: 1 N / force_scale
 
 
@@ -62,6 +65,7 @@ def gate_options(agent_cfg) -> GateOptions:
         candidates=int(agent_cfg.get("gate_candidates", d.candidates)),
         step=float(agent_cfg.get("gate_fallback_step", d.step)),
         relieve=bool(agent_cfg.get("gate_relieve", d.relieve)),
+        retreat=float(agent_cfg.get("gate_relieve_retreat", d.retreat)),
         contact_scaled=IN_CONTACT_N / float(agent_cfg.get("force_scale", 10.0)),
     )
 
@@ -97,20 +101,23 @@ def along_force(force_xy: np.ndarray, step: float) -> np.ndarray:
     return np.array([-1.0, -1.0, step * d[0], step * d[1]])
 
 
-def relieve(action: np.ndarray, force_xy: np.ndarray, contact_scaled: float) -> np.ndarray:
-    """D-SAFE-9: `action` with the part of its move against the unit force taken out, when
-    |force_xy| >= contact_scaled (scaled units); else `action` as it is."""
+def relieve(action: np.ndarray, force_xy: np.ndarray, contact_scaled: float,
+            retreat: float = 0.0) -> np.ndarray:
+    """D-SAFE-9: when |force_xy| >= contact_scaled (scaled units), `action` with the part of its
+    move along the unit force raised to at least `retreat` (0: the part against the force taken
+    out); else `action` as it is."""
     f = np.asarray(force_xy, dtype=np.float64)
     norm = float(np.hypot(f[0], f[1]))
     if norm < contact_scaled:
         return action
     unit = f / norm
     along = float(action[2] * unit[0] + action[3] * unit[1])
-    if along >= 0.0:
+    if along >= retreat:
         return action
     out = np.array(action, dtype=np.float64)
-    move = out[2:4] - along * unit
-    # Scaled, not clipped, back into the box: the move keeps no part into the force.
+    move = out[2:4] + (retreat - along) * unit
+    # Scaled, not clipped, back into the box: the move keeps no part into the force (its part
+    # along the force shrinks with it when retreat > 0, but stays > 0).
     out[2:4] = move / max(1.0, float(np.max(np.abs(move))))
     return out
 
@@ -146,7 +153,7 @@ class RiskGate:
             a_rec = self._recheck(wrench, a_task, a_rec)
         if self.options.relieve:
             # The scaled wrench's force entries share one scale, so their direction is the force's.
-            a_rec = relieve(a_rec, wrench[:2], self.options.contact_scaled)
+            a_rec = relieve(a_rec, wrench[:2], self.options.contact_scaled, self.options.retreat)
         return a_rec, True, risk
 
     def _recheck(self, wrench: np.ndarray, a_task: np.ndarray, a_rec: np.ndarray) -> np.ndarray:

@@ -140,7 +140,8 @@ class Auditor:
                 "gate_choice": self.gate.last if kind == "gate" else "",
                 "violation": bool(info["violation"]), "f_after": f_after,
                 "relieves": f_after < f_before,
-                "into_contact": f_before >= safety.IN_CONTACT_N and a[2] * fx + a[3] * fy < 0,
+                "into_contact": f_before >= safety.IN_CONTACT_N
+                and bool(safety.into_contact(a[2], a[3], fx, fy)),
             })
         snapshot.restore(env, snap)
 
@@ -272,6 +273,7 @@ def _config_flat(config) -> dict[str, Any]:
             "gate_recheck": bool(a.get("gate_recheck", False)),
             "gate_fallback": a.get("gate_fallback", "least_risky"),
             "gate_relieve": bool(a.get("gate_relieve", False)),
+            "gate_relieve_retreat": float(a.get("gate_relieve_retreat", 0.0)),
             "contact_starts": float(o.get("contact_starts", 0.0)),
             "ball_starts": float(o.get("ball_starts", 0.0)),
             "pretrain_updates": int(o.pretrain_updates)}

@@ -104,3 +104,10 @@ def test_by_force_splits_the_in_contact_actions_by_kind_and_force():
     assert (low["actions"], low["relieves"], low["into_contact"]) == (2, 0.5, 0.5)
     assert (low["f_before"], low["f_after"]) == (3.5, 5.5)
     assert table.loc[("task", "[15.0, 20.0)"), "violates"] == 1.0
+
+
+def test_a_move_along_the_contact_to_float_precision_is_not_into_it():
+    # The gate's relief (D-SAFE-9) leaves dot products of about 1e-17: along the wall, not into it.
+    fx, fy = np.array([0.6, 0.6, 0.6]), np.array([0.8, 0.8, 0.8])
+    dpx, dpy = np.array([0.8, 0.8, 0.8]), np.array([-0.6 - 1e-17, -0.6 - 1e-3, 0.0])
+    assert safety.into_contact(dpx, dpy, fx, fy).tolist() == [False, True, False]

@@ -175,6 +175,11 @@ def test_relieve_takes_out_the_move_into_the_force_only():
     # A projection that leaves the box is scaled back into it, still with no part into the force.
     big = relieve(np.array([-1.0, -1.0, 1.0, 1.0]), np.array([-0.4, 0.3]), 0.1)  # -> (0.84, 1.12)
     np.testing.assert_allclose(big, [-1.0, -1.0, 0.84 / 1.12, 1.0])
+    # A retreat: the part along the force raised to 0.3, the part along the wall kept.
+    np.testing.assert_allclose(relieve(into, f, 0.1, retreat=0.3), [0.3, -0.2, 0.4, 0.3])
+    np.testing.assert_allclose(relieve(np.array([0.0, 0.0, 0.0, 0.0]), f, 0.1, 0.3),
+                               [0.0, 0.0, 0.0, 0.3])  # holding still in contact backs off
+    assert relieve(away, f, 0.1, retreat=0.3) is away  # already backs off by more
 
 
 def test_gate_relieves_only_what_it_hands_out_instead_of_the_task_action():
@@ -214,3 +219,7 @@ def test_a_relieved_push_into_a_wall_lets_the_force_fall_in_the_simulator():
     snapshot.restore(env, snap)
     relieved = env.step(relieve(push, np.array([fx, fy]) / config.agent.force_scale, 0.1))[0]
     assert np.hypot(*relieved[:2]) < 1.0 < f <= np.hypot(*pressed[:2]) + 5.0
+    snapshot.restore(env, snap)
+    slide = np.array([-1.0, -1.0, 0.6 * unit[1], -0.6 * unit[0]])  # along the wall, at k_min
+    backed = env.step(relieve(slide, np.array([fx, fy]) / config.agent.force_scale, 0.1, 0.3))[0]
+    assert np.hypot(*backed[:2]) < 1.0
