@@ -22,9 +22,9 @@ the audit's definition), the gate takes out of the action it hands out instead o
 dP <- dP - min(0, dP . F_hat) F_hat, stiffness unchanged, then scaled back into [-1, 1] if it
 left it (scaling keeps the move's zero part into the force; clipping would not). A move along
 the wall or away from it passes as it is; one into the wall keeps only its part along the wall.
-The recovery policy still chooses; the gate keeps it from pressing. With a retreat r > 0 (`agent.gate_relieve_retreat`) the
-relieved move also backs off: its part along the force is at least r (normalised units), so a
-move that only slides along a contact, or holds, leaves it.
+The recovery policy still chooses; the gate keeps it from pressing. With a retreat r > 0
+(`agent.gate_relieve_retreat`) the relieved move also backs off: its part along the force is at
+least r (normalised units), so a move that only slides along a contact, or holds, leaves it.
 `RiskGate.last` names what the last call executed: 'task', 'recovery' or 'fallback'.
 
 `PassThroughGate` (Std_RL-VIC, S24) always executes the task action. Given a safety critic it still
