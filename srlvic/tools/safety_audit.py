@@ -147,7 +147,8 @@ class Auditor:
                 "gate_choice": self.gate.last if kind == "gate" else "",
                 "violation": bool(info["violation"]), "f_after": f_after,
                 "relieves": f_after < f_before,
-                "into_contact": f_before >= safety.IN_CONTACT_N and a[2] * fx + a[3] * fy < 0,
+                "into_contact": f_before >= safety.IN_CONTACT_N
+                and bool(safety.into_contact(a[2], a[3], fx, fy)),
             })
         snapshot.restore(env, snap)
 
@@ -242,9 +243,9 @@ def buffer_frame(config, run: Path, critic) -> tuple[pd.DataFrame | None, dict[s
 
     try:
         state = checkpoints.read(run / CHECKPOINT)
-    except checkpoints.CheckpointError as e:
+    except (checkpoints.CheckpointError, checkpoints.DamagedCheckpoint) as e:
         return None, {"buffer_note": f"checkpoint unreadable: {e}"}
-    cb, tb = state["constraint_buffer"], state["task_buffer"]
+    cb, tb = (checkpoints.to_arrays(state[k]) for k in ("constraint_buffer", "task_buffer"))
     off, size = int(state["counters"]["offline_transitions"]), int(cb["size"])
     lengths = pd.read_csv(run / records.EPISODES_CSV)["steps"].to_numpy()
     if int(cb["ptr"]) != size % int(cb["capacity"]) or size - off != int(lengths.sum()) \
@@ -279,6 +280,7 @@ def _config_flat(config) -> dict[str, Any]:
             "gate_recheck": bool(a.get("gate_recheck", False)),
             "gate_fallback": a.get("gate_fallback", "least_risky"),
             "gate_relieve": bool(a.get("gate_relieve", False)),
+            "gate_relieve_retreat": float(a.get("gate_relieve_retreat", 0.0)),
             "contact_starts": float(o.get("contact_starts", 0.0)),
             "ball_starts": float(o.get("ball_starts", 0.0)),
             "pretrain_updates": int(o.pretrain_updates)}
