@@ -1,15 +1,26 @@
-"""The lock of a running trial directory: one process works on a trial at a time (S36).
+"""The lock of a running trial directory: one process works on a trial at a time (S36, D-REL-12).
 
-`TRIAL/LOCK` is created with O_CREAT | O_EXCL, so of two launchers exactly one gets it, and holds
-JSON {pid, host, start, token, created_unix}. A lock whose process is gone (same host, pid not
-running, or the pid now belongs to a process started later) is stale and taken over; a lock held
-by a live process, or by a process on another host (which cannot be checked from here), is refused
-with one line naming the holder. `srlvic.run.launchers.run_one` holds it around the whole trial,
-so the inline, pool and submitit paths all take it.
+`TRIAL/LOCK` is held with the kernel's `flock(LOCK_EX | LOCK_NB)` on the file, kept open for the
+lock's lifetime: of two launchers exactly one gets it, and a holder that dies (kill -9 included)
+loses it with its last open file, so the next launcher takes it over at once (with one warning
+naming the holder whose file was left). The holder writes JSON {pid, host, start, token,
+created_unix, flock} into the file, read only to name it: a launcher refused by the flock gets one
+line naming the holder. The flock decides, on this host and across hosts alike: on NFS, Linux
+emulates flock with whole-file locks through the NFS lock manager (NFSv4's own locking, or
+lockd/NLM for NFSv3), so a process on another host is refused too; a mount with `nolock` or
+`local_lock=flock|all` keeps each client's locks to itself, and a workdir on it must not be used
+from two hosts at once. A filesystem without flock (ENOLCK, ENOSYS, EOPNOTSUPP) is one error line.
+A record without `flock` was written by a launcher from before D-REL-12 (O_CREAT | O_EXCL, no
+flock): while its process may still run (on this host: its pid with the recorded start time; on
+another host: cannot be checked) it is refused as it was then. On release the holder deletes the
+file while it still holds the flock (after checking that the path is still its own file), so
+after a clean exit no LOCK is left. `srlvic.run.launchers.run_one` holds it around the whole
+trial, so the inline, pool and submitit paths all take it.
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import socket
@@ -24,9 +35,10 @@ LOCK_FILE = "LOCK"
 STUDY_LOCK_FILE = "STUDY.LOCK"
 BATCH_LOCK_FILE = "BATCH.LOCK"
 TRIAL_REASON = "a second launcher would corrupt the trial"
-# A lock file that cannot be parsed is taken as being written by its creator (O_EXCL creates it
-# empty, the content follows at once) for this long, and as left by a crash afterwards.
-UNPARSED_GRACE_S = 30.0
+# A flock found held is tried again for this long before the refusal: `check` holds a shared one
+# for an instant, and a holder writes its record just after taking the lock.
+WAIT_S = 0.2
+_RETRY_S = 0.02
 
 
 class LockError(RuntimeError):
@@ -48,21 +60,24 @@ def process_start(pid: int) -> str | None:
     return fields[19] if len(fields) > 19 else None
 
 
-def _read(path: Path) -> tuple[bytes, dict[str, Any] | None] | None:
-    """(raw bytes, parsed holder or None) of a lock file; None if there is none."""
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        return None
+def _parse(raw: bytes) -> dict[str, Any] | None:
     try:
         holder = json.loads(raw)
     except ValueError:
-        return raw, None
-    return raw, holder if isinstance(holder, dict) and "pid" in holder else None
+        return None
+    return holder if isinstance(holder, dict) and "pid" in holder else None
 
 
-def _alive(holder: dict[str, Any]) -> bool | None:
-    """True / False whether the holder still runs; None when it is on another host."""
+def _read(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        return b""
+
+
+def _legacy_alive(holder: dict[str, Any]) -> bool | None:
+    """For a record from before D-REL-12 (no flock): True / False whether its process still runs;
+    None when it is on another host."""
     if holder.get("host") != _host():
         return None
     try:
@@ -86,43 +101,100 @@ def describe(holder: dict[str, Any]) -> str:
     return f"{what}pid {holder.get('pid')} on {holder.get('host')}{when}"
 
 
-def _held_message(trial_dir: Path, holder: dict[str, Any] | None, alive: bool | None,
-                  file: str = LOCK_FILE, reason: str = TRIAL_REASON) -> str:
+def _held_message(trial_dir: Path, holder: dict[str, Any] | None, file: str = LOCK_FILE,
+                  reason: str = TRIAL_REASON, legacy_other_host: bool = False) -> str:
     lock = trial_dir / file
     if holder is None:
         return (f"{trial_dir} is being locked by another process ({lock} is still being "
                 "written); wait a moment and retry")
-    if alive is None:
+    if legacy_other_host:
         return (f"{trial_dir} is in use by {describe(holder)} (another host, cannot be checked "
                 f"from here); wait for it, or delete {lock} if that process is gone")
     return (f"{trial_dir} is in use by {describe(holder)}; wait for it to finish or stop it "
             f"({reason})")
 
 
-def _state(path: Path) -> tuple[str, bytes, dict[str, Any] | None]:
-    """('free' | 'held' | 'stale', raw, holder) of a lock file."""
-    found = _read(path)
-    if found is None:
-        return "free", b"", None
-    raw, holder = found
-    if holder is None:
+def _refuse_legacy(trial_dir: Path, holder: dict[str, Any] | None, file: str,
+                   reason: str) -> None:
+    """With the flock free: raises LockError if the file holds a record from before D-REL-12 (no
+    `flock`) whose process may still run; otherwise the flock decides."""
+    if holder is None or holder.get("flock"):
+        return
+    alive = _legacy_alive(holder)
+    if alive is not False:
+        raise LockError(_held_message(trial_dir, holder, file, reason,
+                                      legacy_other_host=alive is None))
+
+
+def _flock(fd: int, op: int, path: Path) -> bool:
+    """Takes the flock `op` without waiting: True if taken, False if another process holds it."""
+    try:
+        fcntl.flock(fd, op | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    except OSError as e:  # ENOLCK, ENOSYS, EOPNOTSUPP, ...
+        raise LockError(f"{path}: cannot lock it ({e.strerror}): its filesystem does not support "
+                        "flock (an NFS mount without a lock manager, Lustre without -o flock); put "
+                        "the workdir on one that does") from None
+    return True
+
+
+def _same_file(fd: int, path: Path) -> bool:
+    """Whether `path` is still the file open as `fd` (a releasing holder deletes it)."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return False
+    own = os.fstat(fd)
+    return (st.st_dev, st.st_ino) == (own.st_dev, own.st_ino)
+
+
+def _open_locked(path: Path, flags: int, op: int) -> int | None:
+    """`path` opened with `flags`, holding the flock `op`; None if another process still holds it
+    after WAIT_S (or, without O_CREAT, if there is no file)."""
+    deadline = time.monotonic() + WAIT_S
+    while True:
         try:
-            age = time.time() - path.stat().st_mtime
+            fd = os.open(path, flags, 0o644)
         except FileNotFoundError:
-            return "free", b"", None
-        return ("stale" if age > UNPARSED_GRACE_S else "held"), raw, None
-    alive = _alive(holder)
-    return ("stale" if alive is False else "held"), raw, holder
+            if flags & os.O_CREAT:
+                raise
+            return None
+        try:
+            taken = _flock(fd, op, path)
+            if taken and _same_file(fd, path):
+                return fd
+        except BaseException:
+            os.close(fd)
+            raise
+        os.close(fd)
+        if taken:  # the file a holder deleted on release: open the path again
+            continue
+        if time.monotonic() >= deadline:
+            return None
+        time.sleep(_RETRY_S)
+
+
+def _read_fd(fd: int) -> bytes:
+    size = os.fstat(fd).st_size
+    return os.pread(fd, size, 0) if size else b""
 
 
 def check(trial_dir: str | os.PathLike, file: str = LOCK_FILE, reason: str = TRIAL_REASON) -> None:
-    """Raises LockError if a live process holds `trial_dir` (a stale lock passes: it is taken
-    over when the trial starts); reads only."""
+    """Raises LockError if another process holds `trial_dir` (a stale lock passes: it is taken
+    over when the trial starts); writes nothing (a shared flock for an instant)."""
     trial_dir = Path(trial_dir)
-    state, _, holder = _state(trial_dir / file)
-    if state == "held":
-        raise LockError(_held_message(trial_dir, holder, _alive(holder) if holder else True,
-                                      file, reason))
+    path = trial_dir / file
+    fd = _open_locked(path, os.O_RDONLY, fcntl.LOCK_SH)
+    if fd is None:
+        if path.exists():
+            raise LockError(_held_message(trial_dir, _parse(_read(path)), file, reason))
+        return
+    try:
+        raw = _read_fd(fd)
+    finally:
+        os.close(fd)
+    _refuse_legacy(trial_dir, _parse(raw), file, reason)
 
 
 class TrialLock:
@@ -138,65 +210,54 @@ class TrialLock:
         self.file, self.what, self.reason = file, what, reason
         self.warn = warn
         self.token = uuid.uuid4().hex
-        self.held = False
+        self.fd: int | None = None  # the open lock file while held
+
+    @property
+    def held(self) -> bool:
+        return self.fd is not None
 
     def _record(self) -> bytes:
         pid = os.getpid()
         return (json.dumps({
             "pid": pid, "host": _host(), "start": process_start(pid), "token": self.token,
-            "created_unix": time.time(), **({"what": self.what} if self.what else {}),
+            "created_unix": time.time(), "flock": True,
+            **({"what": self.what} if self.what else {}),
         }, sort_keys=True) + "\n").encode()
 
-    def _create(self) -> bool:
-        try:
-            fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            return False
-        with os.fdopen(fd, "wb") as f:
-            f.write(self._record())
-            f.flush()
-            os.fsync(f.fileno())
-        return True
-
-    def _take_over(self, raw: bytes, holder: dict[str, Any] | None) -> None:
-        """Moves the stale lock aside, unless another process replaced it meanwhile."""
-        aside = self.path.with_name(f"{self.file}.stale.{os.getpid()}.{self.token[:8]}")
-        try:
-            os.rename(self.path, aside)
-        except FileNotFoundError:  # another process took it over first
+    def acquire(self) -> None:
+        if self.fd is not None:
             return
-        moved = aside.read_bytes()
-        if moved != raw:  # we moved someone's fresh lock: put it back (unless a third made one)
-            try:
-                os.link(aside, self.path)
-            except FileExistsError:
-                pass
-        elif self.warn is not None:
+        self.trial_dir.mkdir(parents=True, exist_ok=True)
+        fd = _open_locked(self.path, os.O_RDWR | os.O_CREAT, fcntl.LOCK_EX)
+        if fd is None:
+            raise LockError(_held_message(self.trial_dir, _parse(_read(self.path)), self.file,
+                                          self.reason))
+        try:
+            left = _read_fd(fd)  # a holder's record left by its crash (empty: none, or unwritten)
+            holder = _parse(left)
+            _refuse_legacy(self.trial_dir, holder, self.file, self.reason)
+            record = self._record()
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, record, 0)
+            os.fsync(fd)
+        except BaseException:
+            os.close(fd)
+            raise
+        self.fd = fd
+        if left.strip() and self.warn is not None:
             who = describe(holder) if holder else "an unreadable lock"
             self.warn(f"{self.trial_dir}: took over the stale lock of {who} (not running)")
-        os.unlink(aside)
-
-    def acquire(self) -> None:
-        self.trial_dir.mkdir(parents=True, exist_ok=True)
-        for _ in range(5):
-            if self._create():
-                self.held = True
-                return
-            state, raw, holder = _state(self.path)
-            if state == "held":
-                raise LockError(_held_message(self.trial_dir, holder, _alive(holder) if holder
-                                              else True, self.file, self.reason))
-            if state == "stale":
-                self._take_over(raw, holder)
-        raise LockError(f"{self.path}: could not take the lock (other processes keep taking it)")
 
     def release(self) -> None:
-        if not self.held:
+        """Deletes the lock file (if the path is still this lock's own) and drops the flock."""
+        if self.fd is None:
             return
-        self.held = False
-        found = _read(self.path)
-        if found is not None and found[1] is not None and found[1].get("token") == self.token:
-            os.unlink(self.path)
+        fd, self.fd = self.fd, None
+        try:
+            if _same_file(fd, self.path):
+                os.unlink(self.path)
+        finally:
+            os.close(fd)
 
     def __enter__(self) -> TrialLock:
         self.acquire()
