@@ -142,7 +142,7 @@ def test_a_signal_stops_a_single_trial_with_one_line(tmp_path, sig):
                          "checkpoint"), lines
     assert not any("Traceback" in ln for ln in lines)
     assert not (trial / "LOCK").exists() and not (trial / "DONE").exists()
-    assert f"WARNING srlvic.run.launchers: interrupted by {name}" in (trial / "log.txt").read_text()
+    assert f"WARNING srlvic.launchers: interrupted by {name}" in (trial / "log.txt").read_text()
 
 
 @pytest.mark.slow
