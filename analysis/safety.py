@@ -9,7 +9,7 @@ Definitions (shared by the audit tool and the report):
   **into the contact** when its move has a negative dot product with the measured force before
   it (the force the environment exerts on the peg points away from the contact), below -INTO_TOL
   (unit move x N), so that a move along the contact to float precision (the gate's relief,
-  D-SAFE-9) is not counted as one.
+  D-SAFE-9, read back from the float32 replay buffers: about 1e-7) is not counted as one.
 - A **trap** is a run of consecutive recovery actions in one episode (TRAP_RUN or more: a trap
   counted in `traps`).
 - A violation is **caused by recovery** when the violating action (the last step of a violating
@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 IN_CONTACT_N = 1.0
-INTO_TOL = 1e-9
+INTO_TOL = 1e-4
 TRAP_RUN = 20
 AUDIT_DIR = "safety_audit"  # under a trial directory: where the audit writes by default
 SUMMARY_JSON = "audit_summary.json"

@@ -107,7 +107,9 @@ def test_by_force_splits_the_in_contact_actions_by_kind_and_force():
 
 
 def test_a_move_along_the_contact_to_float_precision_is_not_into_it():
-    # The gate's relief (D-SAFE-9) leaves dot products of about 1e-17: along the wall, not into it.
-    fx, fy = np.array([0.6, 0.6, 0.6]), np.array([0.8, 0.8, 0.8])
-    dpx, dpy = np.array([0.8, 0.8, 0.8]), np.array([-0.6 - 1e-17, -0.6 - 1e-3, 0.0])
+    # The gate's relief (D-SAFE-9) leaves dot products of about 1e-7 once stored in float32:
+    # along the wall, not into it.
+    fx, fy = np.array([6.0, 6.0, 6.0]), np.array([8.0, 8.0, 8.0])
+    dpx = np.array([0.8, 0.8, 0.8], dtype=np.float32)
+    dpy = np.array([-0.6, -0.6 - 1e-3, 0.0], dtype=np.float32)
     assert safety.into_contact(dpx, dpy, fx, fy).tolist() == [False, True, False]
