@@ -45,7 +45,8 @@ FALLBACKS = ("least_risky", "along_force")
 
 
 class GateOptions(NamedTuple):
-    """The re-check of D-SAFE-3 (agent.gate_*); the default is Recovery RL's gate."""
+    """The re-check of D-SAFE-3 and the relief of D-SAFE-9 (agent.gate_*); the default is
+    Recovery RL's gate."""
 
     recheck: bool = False
     fallback: str = "least_risky"
@@ -66,7 +67,7 @@ def gate_options(agent_cfg) -> GateOptions:
         step=float(agent_cfg.get("gate_fallback_step", d.step)),
         relieve=bool(agent_cfg.get("gate_relieve", d.relieve)),
         retreat=float(agent_cfg.get("gate_relieve_retreat", d.retreat)),
-        contact_scaled=IN_CONTACT_N / float(agent_cfg.get("force_scale", 10.0)),
+        contact_scaled=IN_CONTACT_N / float(agent_cfg.force_scale),
     )
 
 
