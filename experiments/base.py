@@ -242,6 +242,10 @@ def agent_config() -> ml_collections.ConfigDict:
     # D-LEARN-2: LayerNorm after each hidden layer of the task critic (TwinQ) / of the actor.
     a.critic_layernorm = False
     a.actor_layernorm = False
+    # D-LEARN-8: power-law exponent of the task policy's exploration noise along a training
+    # episode (srlvic/agents/noise.py): 0 = white (SAC, the paper), 1 = pink, 2 = red. Each
+    # step's noise stays N(0, 1); only its correlation over time changes.
+    a.exploration_noise_beta = 0.0
     # D-REPRO-1: bitwise-stable CPU numerics (srlvic/core/numerics.py): torch's portable kernels
     # (ATEN_CPU_CAPABILITY=default), MKL's reproducible path (MKL_CBWR=COMPATIBLE), baseline-ISA
     # compiled code, deterministic algorithms, fixed threads, so the same seed gives the same

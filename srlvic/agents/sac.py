@@ -83,12 +83,19 @@ class SAC:
         """a ~ pi(.|obs) (reparameterised) and log pi(a|obs); used for a' by the safety critic."""
         return self.actor.sample(obs, self.generator)
 
-    def act(self, obs: np.ndarray, deterministic: bool) -> np.ndarray:
-        """One action for one scaled observation: the tanh mean or a sample, in [-1, 1]."""
+    def act(self, obs: np.ndarray, deterministic: bool,
+            noise: np.ndarray | None = None) -> np.ndarray:
+        """One action for one scaled observation: the tanh mean or a sample, in [-1, 1]. `noise`
+        (act_dim standard-normal values, D-LEARN-8) replaces the sample's own draw from the
+        generator, which then draws nothing."""
         with torch.inference_mode():
             obs_t = torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0)
             if deterministic:
                 a = torch.tanh(self.actor(obs_t)[0])
+            elif noise is not None:
+                mean, log_std = self.actor(obs_t)
+                eps = torch.as_tensor(np.asarray(noise), dtype=mean.dtype).reshape(mean.shape)
+                a = squashed_sample(mean, log_std, eps)[0]
             else:
                 a = self.actor.sample(obs_t, self.generator)[0]
         return np.clip(a[0].numpy().astype(np.float64), -1.0, 1.0)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 # Purposes of the seeds derived from the one trial seed (np.random.SeedSequence entropy suffix).
-TRAIN_ENV, EVAL_ENV, NUMPY, AGENTS, BATCHES = range(5)
+TRAIN_ENV, EVAL_ENV, NUMPY, AGENTS, BATCHES, EXPLORATION = range(6)
 
 
 def derived_seed(seed: int, *purpose: int) -> int:

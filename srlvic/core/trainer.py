@@ -40,6 +40,7 @@ import numpy as np
 import torch
 
 from srlvic.agents import update_risk
+from srlvic.agents.noise import powerlaw_noise
 from srlvic.core import checkpoints, compiling, offline, records
 from srlvic.core.final_test import final_test
 from srlvic.core.obs import ObsScaler
@@ -52,7 +53,7 @@ from srlvic.core.rollout import (  # noqa: F401  FINAL_TEST_SEED_BASE: re-export
     make_env,
     run_episode,
 )
-from srlvic.core.seeds import TRAIN_ENV, derived_seed
+from srlvic.core.seeds import EXPLORATION, TRAIN_ENV, derived_seed
 from srlvic.core.train_state import (
     ACT_DIM,
     CHECKPOINT,
@@ -127,12 +128,25 @@ def update_step(run: TrialRun, state: TrainState) -> None:
                                    c.global_step)
 
 
-def explore_action(config, state: TrainState, obs_s: np.ndarray) -> np.ndarray:
+def explore_action(config, state: TrainState, obs_s: np.ndarray,
+                   noise: np.ndarray | None = None) -> np.ndarray:
     """S19: uniform warm-up actions for the first `warmup_steps` global steps (gated too), then
-    a sample of the task policy."""
+    a sample of the task policy, with this step's row of the episode's coloured noise when
+    agent.exploration_noise_beta > 0 (D-LEARN-8)."""
     if state.counters.global_step < int(config.agent.warmup_steps):
         return state.rng.uniform(-1.0, 1.0, size=ACT_DIM)
-    return state.agents.task_policy.act(obs_s, False)
+    return state.agents.task_policy.act(obs_s, False, noise)
+
+
+def episode_noise(config, episode: int) -> np.ndarray | None:
+    """D-LEARN-8: the training episode's (horizon, ACT_DIM) exploration noise, a function of
+    (trial seed, episode) alone, so a resumed trial draws the same; None = white noise from the
+    policy's own generator (agent.exploration_noise_beta = 0, SAC's default)."""
+    beta = float(config.agent.get("exploration_noise_beta", 0.0))
+    if beta == 0:
+        return None
+    rng = np.random.default_rng(derived_seed(int(config.seed), EXPLORATION, episode))
+    return powerlaw_noise(beta, int(config.task.horizon), ACT_DIM, rng)
 
 
 def store_step(state: TrainState, t: Transition) -> None:
@@ -160,8 +174,15 @@ def train_episode(run: TrialRun, state: TrainState) -> EpisodeResult:
     config, ep = run.config, state.counters.episode
     seed, proto = int(config.seed), config.protocol
     run.env.seed(derived_seed(seed, TRAIN_ENV, ep))
+    noise = episode_noise(config, ep)
+    steps = iter(range(int(config.task.horizon)))
+
+    def act(obs_s: np.ndarray) -> np.ndarray:
+        row = next(steps)
+        return explore_action(config, state, obs_s, None if noise is None else noise[row])
+
     return run_episode(
-        run.env, run.scaler, state.gate, lambda s: explore_action(config, state, s), False,
+        run.env, run.scaler, state.gate, act, False,
         seed=seed, episode=ep,
         record_steps=_steps_selected(ep, int(proto.steps_every), int(proto.episodes)),
         before_step=lambda: update_step(run, state), after_step=lambda t: store_step(state, t),

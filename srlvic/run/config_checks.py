@@ -252,6 +252,7 @@ RULES: dict[str, Check] = {
     "agent.offline_task_fraction": lambda v: None if v == 0 else open_interval(0, 1)(v),  # 0: off
     "agent.critic_layernorm": boolean,
     "agent.actor_layernorm": boolean,
+    "agent.exploration_noise_beta": non_negative,  # D-LEARN-8
     "agent.reproducible": boolean,  # D-REPRO-1
     **config_safety.RULES,  # agent.recovery_*, agent.gate_*, offline.*_starts (D-SAFE-1..4)
     # offline (S21, S22)
