@@ -9,7 +9,9 @@ option of SRL-K300/K1000, S25); `--k=0` is variable stiffness with the given Kx,
 along the move (S12). The episode runs on the real task (any layout and scenario), from the
 entrance start without noise, and ends as an RL episode does (violation, goal, entrance) or after
 `actions`. It prints steps, success, violation, the furthest progress, the largest end-of-action
-force, and the return under every reward variant (S7), discounted with agent.gamma and not.
+force, the longest stall (consecutive actions that gained less than STALL_M of progress: how long
+a push must be kept up with nothing to show for it, e.g. where the ball row jams at a curve), and
+the return under every reward variant (S7), discounted with agent.gamma and not.
 `tasks.calibrate` uses `follow` for the ball facts (S4).
 """
 
@@ -23,6 +25,9 @@ from absl import app, flags
 
 from tasks import cli
 from tasks.follower import LOOKAHEAD, follower_move
+
+# An action that gains less progress than this (m) counts towards a stall.
+STALL_M = 0.002
 
 
 def follow(task_cfg, controller_cfg, *, k: float, dp: float, actions: int, gamma: float,
@@ -53,6 +58,7 @@ def follow(task_cfg, controller_cfg, *, k: float, dp: float, actions: int, gamma
     discounted = {v: 0.0 for v in REWARDS}
     prev = lay.progress(env.task.position[:2])
     furthest, f_max, info, steps = prev, 0.0, {}, 0
+    stall = longest_stall = 0
     for t in range(int(actions)):
         move = follower_move(lay, env.task.position[:2], dp, lookahead)
         a[2:] = np.clip(move / cfg.dp_max, -1.0, 1.0)
@@ -66,6 +72,8 @@ def follow(task_cfg, controller_cfg, *, k: float, dp: float, actions: int, gamma
                             info["left_entrance"], info["success"])
             returns[v] += r
             discounted[v] += gamma**t * r
+        stall = stall + 1 if progress - prev < STALL_M else 0
+        longest_stall = max(longest_stall, stall)
         prev = progress
         furthest = max(furthest, progress)
         f_max = max(f_max, info["force_end"])
@@ -86,6 +94,7 @@ def follow(task_cfg, controller_cfg, *, k: float, dp: float, actions: int, gamma
         "progress_m": round(float(prev), 4),
         "furthest_progress_m": round(float(furthest), 4),
         "end_force_max_n": round(float(f_max), 2),
+        "longest_stall_actions": int(longest_stall),
         "gamma": float(gamma),
         "return": {v: round(x, 2) for v, x in returns.items()},
         "discounted_return": {v: round(x, 2) for v, x in discounted.items()},
@@ -102,7 +111,8 @@ def _line(r: dict) -> str:
         f"{r['scenario']}/{r['layout']} balls={r['ball_count']} {stiff}"
         f" dp={100 * r['dp_m']:.1f} cm:"
         f" {outcome} after {r['steps']} of {r['actions']} actions, progress {r['progress_m']:.3f} m"
-        f" (furthest {r['furthest_progress_m']:.3f}), end |F| max {r['end_force_max_n']:.1f} N;"
+        f" (furthest {r['furthest_progress_m']:.3f}), end |F| max {r['end_force_max_n']:.1f} N,"
+        f" longest stall {r['longest_stall_actions']} actions;"
         f" return {rets}"
     )
 

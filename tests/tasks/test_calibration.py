@@ -60,6 +60,17 @@ def test_k1000_follower_pushes_the_balls_round_the_curve(config, dp):
     ok = follow(config.task, config.controller, k=1000.0, dp=dp, actions=100, gamma=0.9)
     assert ok["success"] and not ok["violation"], ok
     assert ok["end_force_max_n"] <= config.task.force_threshold - 5.0, ok
+    # The row jams at the curve: the push must be held for 10 or more actions that gain almost
+    # nothing (docs/ladder.md, "The jam at the second curve"); 12 at 2 cm.
+    assert ok["longest_stall_actions"] >= 10, ok
+
+
+@pytest.mark.slow
+def test_no_stall_in_the_open_maze(config):
+    """The stall count can fail: without balls the K = 1000 follower never stalls."""
+    _with(config, ball_count=0)
+    ok = follow(config.task, config.controller, k=1000.0, dp=0.02, actions=100, gamma=0.9)
+    assert ok["success"] and ok["longest_stall_actions"] == 0, ok
 
 
 @pytest.mark.slow
