@@ -246,6 +246,9 @@ def agent_config() -> ml_collections.ConfigDict:
     # episode (srlvic/agents/noise.py): 0 = white (SAC, the paper), 1 = pink, 2 = red. Each
     # step's noise stays N(0, 1); only its correlation over time changes.
     a.exploration_noise_beta = 0.0
+    # D-LEARN-9: the learned temperature's entropy target, per action dimension (SAC's heuristic
+    # target is -act_dim, i.e. -1 per dimension). Lower = a more deterministic policy.
+    a.target_entropy_per_dim = -1.0
     # D-REPRO-1: bitwise-stable CPU numerics (srlvic/core/numerics.py): torch's portable kernels
     # (ATEN_CPU_CAPABILITY=default), MKL's reproducible path (MKL_CBWR=COMPATIBLE), baseline-ISA
     # compiled code, deterministic algorithms, fixed threads, so the same seed gives the same

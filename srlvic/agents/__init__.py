@@ -61,6 +61,8 @@ def build(agent_cfg, *, obs_dim: int, wrench_dim: int, act_dim: int, seed: int) 
         # D-LEARN-2; trials recorded before these keys existed had neither.
         critic_layernorm=bool(agent_cfg.get("critic_layernorm", False)),
         actor_layernorm=bool(agent_cfg.get("actor_layernorm", False)),
+        # D-LEARN-9: the temperature's entropy target per action dimension (SAC: -1).
+        target_entropy=float(agent_cfg.get("target_entropy_per_dim", -1.0)) * act_dim,
     )
     if agent_cfg.algorithm == "sac":
         return Agents(task_policy, None, None)

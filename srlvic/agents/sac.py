@@ -55,9 +55,11 @@ class SAC:
         compile_after: int | None = None,
         critic_layernorm: bool = False,
         actor_layernorm: bool = False,
+        target_entropy: float | None = None,
     ):
         self.gamma, self.tau, self.learn_alpha = gamma, tau, learn_alpha
-        self.target_entropy = -float(act_dim)
+        # The learned temperature's target: -act_dim (SAC's heuristic) unless given (D-LEARN-9).
+        self.target_entropy = -float(act_dim) if target_entropy is None else float(target_entropy)
         with torch.random.fork_rng():
             torch.manual_seed(seed)
             self.actor = GaussianActor(obs_dim, act_dim, hidden, layernorm=actor_layernorm)

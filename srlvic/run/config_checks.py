@@ -253,6 +253,8 @@ RULES: dict[str, Check] = {
     "agent.critic_layernorm": boolean,
     "agent.actor_layernorm": boolean,
     "agent.exploration_noise_beta": non_negative,  # D-LEARN-8
+    "agent.target_entropy_per_dim":  # D-LEARN-9
+        lambda v: None if _is_number(v) else "must be a finite number",
     "agent.reproducible": boolean,  # D-REPRO-1
     **config_safety.RULES,  # agent.recovery_*, agent.gate_*, offline.*_starts (D-SAFE-1..4)
     # offline (S21, S22)

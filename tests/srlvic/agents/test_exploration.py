@@ -1,7 +1,8 @@
-"""D-LEARN-8: coloured exploration noise. The synthesis keeps every step N(0, 1) and gives the
-requested spectral slope; the SAC sample with given noise is the tanh-Gaussian of that noise; a
-trial's training episodes use the episode's sequence (their actions follow it), and the
-deterministic tests never do."""
+"""D-LEARN-8: coloured exploration noise, and D-LEARN-9: the entropy target. The synthesis
+keeps every step N(0, 1) and gives the requested spectral slope; the SAC sample with given noise
+is the tanh-Gaussian of that noise; a trial's training episodes use the episode's sequence (their
+actions follow it), and the deterministic tests never do; the temperature moves towards the
+configured entropy target."""
 
 from __future__ import annotations
 
@@ -99,3 +100,25 @@ def test_training_actions_follow_the_episode_noise(tmp_path):
                                    torch.tanh(mean[0]).numpy(), atol=1e-6)
     finally:
         run.scalar_log.close()
+
+
+def test_the_entropy_target_is_a_config_value(tmp_path):
+    """D-LEARN-9: agent.target_entropy_per_dim sets the temperature's target (SAC: -act_dim), and
+    the temperature moves towards it: with the policy's entropy above a low target, one update
+    lowers alpha; with it below a high target, the same update raises alpha."""
+    from srlvic.core.train_state import build_agents
+
+    config = smoke_config(tmp_path)
+    config.agent.learn_alpha = True  # the quick protocol's learned temperature
+    assert build_agents(config.agent, 0).task_policy.target_entropy == -4.0
+    batch = {"obs": torch.randn(32, 9), "act": torch.rand(32, 4) * 2 - 1,
+             "rew": torch.randn(32), "next_obs": torch.randn(32, 9), "mask": torch.ones(32)}
+    moved = {}
+    for target in (-50.0, 50.0):
+        config.agent.target_entropy_per_dim = target / 4
+        sac = build_agents(config.agent, 0).task_policy
+        assert sac.target_entropy == target
+        before = float(sac.alpha)
+        sac.update(batch)
+        moved[target] = float(sac.alpha) - before
+    assert moved[-50.0] < 0 < moved[50.0], moved
