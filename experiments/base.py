@@ -92,6 +92,12 @@ def task_config() -> ml_collections.ConfigDict:
     t.demo_start_actions = 60
     t.demo_start_k = 1.0
     t.demo_start_dp = 0.018
+    # D-LEARN-10: a curriculum over the obstacles' mass for TRAINING episodes only
+    # (tasks/curriculum.py): > 0 = the first training episodes' obstacles weigh this (kg), rising
+    # linearly to ball_mass over train_ball_mass_steps training steps. 0 = off (the paper).
+    # Evaluations and the final test always weigh ball_mass.
+    t.train_ball_mass_from = 0.0
+    t.train_ball_mass_steps = 5000
     # S5: goal tolerance around the exit point.
     t.goal_tolerance = 0.02
     # S5/S20: horizon in actions.

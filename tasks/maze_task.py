@@ -25,6 +25,7 @@ from dm_control.composer.observation import observable
 
 from tasks import generate_layout, ik, obstacles, perturbations
 from tasks.control import ImpedanceController, denormalise_action, stiffness_projection
+from tasks.curriculum import ObstacleMass
 from tasks.maze import MazeArena
 from tasks.panda import HOME_QPOS, Panda
 from tasks.peg import ContactWrench, Peg
@@ -39,6 +40,7 @@ class MazeTask(composer.Task):
 
     def __init__(self, task_cfg, controller_cfg, training: bool = False):
         self.training = bool(training)  # D-START-1: training starts may use task.train_start_s
+        self.ball_mass_scale = 1.0  # D-LEARN-10: set by the trainer before a training reset
         # S33 / D-GEN-7: a named perturbation set (tasks/perturbations; 'none' = as trained).
         self.perturbation = perturbations.load(task_cfg.perturbation, tuple(task_cfg.keys()))
         task_cfg = self.perturbation.configure(task_cfg)
@@ -153,6 +155,8 @@ class MazeTask(composer.Task):
             self._ball_dof.append(int(m.jnt_dofadr[jid]))
         self.sensor = ContactWrench(m, d, self._peg_geoms, self._ft_id)
         self.perturbation.apply_model(physics, self._arena.walls, self.balls)
+        self._obstacle_mass = ObstacleMass(m, [physics.bind(f).element_id
+                                               for f in self._ball_frames])  # D-LEARN-10
         c = self.ctrl_cfg
         self.controller = ImpedanceController(
             m, d, self._tip_id, self._dof_ids, c.kz, c.rot_factor, c.zeta, c.damping, c.rz_damping,
@@ -196,6 +200,8 @@ class MazeTask(composer.Task):
 
     def initialize_episode(self, physics, random_state):
         m, d = self._m, self._d
+        # D-LEARN-10: training episodes weigh ball_mass_scale x the obstacles' mass, others 1 x.
+        self._obstacle_mass.apply(m, self.ball_mass_scale if self.training else 1.0)
         xy = self.start_xy(random_state)
         target = self._arena.to_world([xy[0], xy[1], self.cfg.tip_height])
         q, _ = ik.solve_site_pose(m, d, self._tip_id, self._qpos_ids, self._dof_ids, target,

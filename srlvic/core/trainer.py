@@ -62,6 +62,7 @@ from srlvic.core.train_state import (
     save_checkpoint,
     unrecoverable_records,
 )
+from tasks.curriculum import train_mass_scale
 
 log = logging.getLogger("srlvic.trainer")  # the name log.txt records (D-ARCH-8)
 
@@ -174,6 +175,8 @@ def train_episode(run: TrialRun, state: TrainState) -> EpisodeResult:
     config, ep = run.config, state.counters.episode
     seed, proto = int(config.seed), config.protocol
     run.env.seed(derived_seed(seed, TRAIN_ENV, ep))
+    # D-LEARN-10: this episode's obstacle mass (1 x unless the curriculum is on).
+    run.env.task.ball_mass_scale = train_mass_scale(config.task, state.counters.global_step)
     noise = episode_noise(config, ep)
     steps = iter(range(int(config.task.horizon)))
 

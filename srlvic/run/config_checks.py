@@ -181,6 +181,8 @@ RULES: dict[str, Check] = {
     "task.start_noise": non_negative,
     "task.train_start_s": non_negative,
     "task.demo_start_fraction": closed_interval(0.0, 1.0),
+    "task.train_ball_mass_from": non_negative,  # D-LEARN-10 (0 = off)
+    "task.train_ball_mass_steps": non_negative_int,
     "task.demo_start_actions": positive_int,
     "task.demo_start_k": closed_interval(-1.0, 1.0),
     "task.demo_start_dp": positive,
