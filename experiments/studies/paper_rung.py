@@ -1,6 +1,6 @@
-"""The `paper` rung with the learner that first solved it (docs/ladder.md, "The paper rung
-solved"): SRL-VIC with the safety layer's retreat (D-SAFE-9) against Std_RL-VIC, the same task,
-budget and levers for both:
+"""The `paper` rung at 20,000 steps with a larger progress reward (docs/ladder.md, "The paper
+rung at 20,000 steps"): SRL-VIC with the safety layer's retreat (D-SAFE-9) against Std_RL-VIC, the
+same task, budget and levers for both:
 
 - the progress reward at c_progress = 3000 per metre (three times the default: a push that moves
   the ball row by 6 mm earns 18, where one violation costs 250);

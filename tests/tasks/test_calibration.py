@@ -61,7 +61,7 @@ def test_k1000_follower_pushes_the_balls_round_the_curve(config, dp):
     assert ok["success"] and not ok["violation"], ok
     assert ok["end_force_max_n"] <= config.task.force_threshold - 5.0, ok
     # The row jams at the curve: the push must be held for 10 or more actions that gain almost
-    # nothing (docs/ladder.md, "The jam at the second curve"); 12 at 2 cm.
+    # nothing (docs/ladder.md, "Why the learners stop at the curve"); 12 at 2 cm.
     assert ok["longest_stall_actions"] >= 10, ok
 
 
