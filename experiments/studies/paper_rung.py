@@ -17,6 +17,7 @@ from __future__ import annotations
 from experiments.studies.safety_layer import GATE, LEVERS
 
 RETREAT = {**GATE, "agent.gate_relieve": True, "agent.gate_relieve_retreat": 0.3}
+REWARD = {"task.c_progress": 3000.0}
 
 COHORTS = (
     "std_rl_vic",
@@ -25,7 +26,7 @@ COHORTS = (
 
 OVERRIDES = {
     **LEVERS,
-    "task.c_progress": 3000.0,
+    **REWARD,
     "protocol.step_budget": 20_000,
     "protocol.episodes": 500,
 }
@@ -42,8 +43,7 @@ def get_study(variant: str | None = None) -> dict:
     }
     if variant == "smoke":
         study.update(name="paper_rung-smoke", variant="smoke", seeds="0",
-                     overrides={**LEVERS, "task.c_progress": 3000.0,
-                                "protocol.final_test_episodes": 2})
+                     overrides={**LEVERS, **REWARD, "protocol.final_test_episodes": 2})
     elif variant not in (None, "", "quick"):
         raise ValueError(f"unknown study variant {variant!r} (allowed: quick, smoke)")
     return study

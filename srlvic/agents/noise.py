@@ -17,10 +17,11 @@ def powerlaw_noise(beta: float, steps: int, dims: int, rng: np.random.Generator)
     """(steps, dims) Gaussian noise, each column of mean 0 and variance 1 over the sequence's
     ensemble, with power spectrum proportional to f^-beta (beta >= 0).
 
-    Frequency-domain synthesis: independent complex Gaussian coefficients at the rfft
-    frequencies, scaled by f^(-beta/2), inverse transform. The lowest frequency (1 / steps) also
-    scales the zero-frequency bin, which carries no other weight, and the normalisation divides
-    by the theoretical standard deviation so that each step stays N(0, 1) in distribution.
+    Frequency-domain synthesis: independent Gaussian coefficients at the rfft frequencies,
+    scaled by f^(-beta/2), then the inverse transform. The zero-frequency bin takes the weight of
+    the lowest frequency (1 / steps), so a sequence has a random offset, as a window of a longer
+    process would. Dividing by the theoretical standard deviation keeps each step N(0, 1) in
+    distribution.
     """
     if beta < 0:
         raise ValueError(f"beta must be >= 0, got {beta}")
@@ -36,13 +37,12 @@ def powerlaw_noise(beta: float, steps: int, dims: int, rng: np.random.Generator)
     real_bins[0] = True
     if steps % 2 == 0:
         real_bins[-1] = True
-    w = scale.copy()
-    w[~real_bins] /= np.sqrt(2.0)  # a complex bin's power is split over its two parts
+    w = np.where(real_bins, scale, scale / np.sqrt(2.0))  # a complex bin: half in each part
     re = rng.standard_normal((dims, f.size)) * w
     im = rng.standard_normal((dims, f.size)) * w
     im[:, real_bins] = 0.0
     x = np.fft.irfft(re + 1j * im, n=steps, axis=-1)
-    # Var of x[t] = (2 / steps^2) * sum over bins of w^2 * (2 for complex, 1 for real).
-    power = np.where(real_bins, 1.0, 2.0) * w ** 2
-    sigma = np.sqrt(np.sum(power * np.where(real_bins, 1.0, 2.0))) / steps
+    # steps * x[t] = the real bins' values (+/-) + 2 Re(X_k e^(2 pi i k t / steps)) over the
+    # complex bins, so Var x[t] = sum(scale^2 over real bins, 2 scale^2 over complex) / steps^2.
+    sigma = np.sqrt(np.sum(np.where(real_bins, 1.0, 2.0) * scale ** 2)) / steps
     return (x / sigma).T

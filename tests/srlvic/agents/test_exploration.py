@@ -43,7 +43,7 @@ def test_the_spectrum_falls_as_f_to_the_minus_beta(beta):
 
 
 def test_correlation_grows_with_beta_and_draws_are_seeded():
-    lag1 = [np.mean(_ensemble(b, 150)[:, 1:] * _ensemble(b, 150)[:, :-1]) for b in (0, 1, 2)]
+    lag1 = [np.mean(x[:, 1:] * x[:, :-1]) for x in (_ensemble(b, 150) for b in (0, 1, 2))]
     assert lag1[0] < 0.05 < lag1[1] < lag1[2]
     a = powerlaw_noise(1.0, 150, 4, np.random.default_rng(7))
     np.testing.assert_array_equal(a, powerlaw_noise(1.0, 150, 4, np.random.default_rng(7)))
