@@ -32,6 +32,8 @@ def test_collection_hash_keys():
     other.task.reward = "progress"  # reward variants (S7) share the data
     other.task.r_col = -1.0
     other.offline.family_layouts = 3  # only the generated family draws layouts for its data
+    other.task.train_ball_mass_from = 0.5  # D-LEARN-10 weighs the training env's obstacles only
+    other.task.train_ball_mass_steps = 2000
     assert offline.collection_hash(other) == h
     for mutate in (
         lambda x: setattr(x.offline, "transitions", 13),
