@@ -2,12 +2,15 @@
 
 Times one SAC update (obs 9, act 4) and one Q_risk + recovery update (wrench 6 of obs 9, act 4) at
 batch 256, 1 torch thread, at hidden 256 (the paper's width) and 64 (the quick protocol's), for
-three paths in the same process: srlvic compiled (`agent.compile`, the default), srlvic eager, and
+four paths in the same process: srlvic compiled (`agent.compile`, the default: inductor's C++
+wrapper, D-PERF-4), the same graphs with inductor's Python wrapper (`compiled_py`, the form before
+D-PERF-4; `cpp_wrapper_gain_*` = its time over the default's), srlvic eager, and
 `reference_update.py`. Repeats interleave the paths (and a bare B x H x H matrix multiply, for the
 GEMM rate); each repeat times `--calls` calls, the median repeat counts. The first compiled call
 (the compile) is timed on its own and not counted. Also reports the share of CPU time spent in
-matrix multiplies (torch.profiler) and the GEMM floor: the update's matmul FLOPs over the measured
-GEMM rate.
+matrix multiplies (torch.profiler; the C++ wrapper calls them past the profiler, so the compiled
+path's share is read on `compiled_py`, which runs the same kernels) and the GEMM floor: the
+update's matmul FLOPs over the measured GEMM rate.
 
     python benchmarks/learner_update.py --json   # {"speedup_sac": ..., "speedup_sac_w64": ...}
 """
@@ -26,14 +29,14 @@ import torch
 # Run as a script or a module, from this checkout (not whichever srlvic is installed).
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from benchmarks.reference_update import ReferenceQRisk, ReferenceSAC  # noqa: E402
-from srlvic.agents import update_risk  # noqa: E402
+from srlvic.agents import gradient, update_risk  # noqa: E402
 from srlvic.agents.recovery import RecoveryPolicy  # noqa: E402
 from srlvic.agents.sac import SAC  # noqa: E402
 from srlvic.agents.safety_critic import SafetyCritic  # noqa: E402
 
 MATMUL_OPS = {"aten::mm", "aten::addmm", "aten::bmm", "aten::baddbmm"}
 OBS, WRENCH, ACT = 9, 6, 4
-PATHS = ("compiled", "eager", "ref")
+PATHS = ("compiled", "compiled_py", "eager", "ref")
 UPDATES = ("sac", "risk")
 
 
@@ -66,11 +69,20 @@ def build(hidden: int, learn_alpha: bool) -> dict[str, dict[str, object]]:
     ref_sac = ReferenceSAC(OBS, ACT, hidden, **kw)
     ref_risk = ReferenceQRisk(WRENCH, ACT, hidden, 3e-4, 0.65, 2e-4, 0.1, seed=1)
     fns = {name: {} for name in UPDATES}
-    for path, after in (("compiled", 0), ("eager", None)):
+    for path, after in (("compiled", 0), ("compiled_py", 0), ("eager", None)):
         fns["sac"][path], fns["risk"][path] = _ours(hidden, learn_alpha, after)
+    for name in UPDATES:  # the compiled path with inductor's Python wrapper (before D-PERF-4)
+        fns[name]["compiled_py"] = _python_wrapper(fns[name]["compiled_py"])
     fns["sac"]["ref"] = ref_sac.update_parameters
     fns["risk"]["ref"] = lambda b: ref_risk.update_parameters(b, ref_sac.policy, ref_sac.generator)
     return fns
+
+
+def _python_wrapper(update):
+    def run(batch):
+        with gradient.compile_options(cpp_wrapper=False):
+            return update(batch)
+    return run
 
 
 def time_calls(fn, batch, calls: int) -> float:
@@ -100,9 +112,10 @@ def measure_width(hidden: int, args) -> tuple[dict, dict]:
     fns = build(hidden, args.learn_alpha)
     out: dict = {}
     for name in UPDATES:  # the first compiled call compiles; timed alone, not counted below
-        t0 = time.perf_counter()
-        fns[name]["compiled"](batch)
-        out[f"compile_s_{name}"] = time.perf_counter() - t0
+        for path, key in (("compiled", "compile_s"), ("compiled_py", "compile_py_s")):
+            t0 = time.perf_counter()
+            fns[name][path](batch)
+            out[f"{key}_{name}"] = time.perf_counter() - t0
     x, w = torch.randn(args.batch, hidden), torch.randn(hidden, hidden)
     gemm = lambda _: torch.mm(x, w)  # noqa: E731  (the B x H x H product that dominates)
     for paths in fns.values():
@@ -121,6 +134,7 @@ def measure_width(hidden: int, args) -> tuple[dict, dict]:
     for name, paths in fns.items():
         out[f"speedup_{name}"] = med[f"{name}_ref"] / med[f"{name}_compiled"]
         out[f"speedup_{name}_eager"] = med[f"{name}_ref"] / med[f"{name}_eager"]
+        out[f"cpp_wrapper_gain_{name}"] = med[f"{name}_compiled_py"] / med[f"{name}_compiled"]
         for path, fn in paths.items():
             out[f"updates_per_s_{name}_{path}"] = 1.0 / med[f"{name}_{path}"]
             share, flops, prof = profile(fn, batch, 5)

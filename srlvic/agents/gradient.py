@@ -22,6 +22,7 @@ is the same on both paths.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -140,13 +141,38 @@ def adam_state(opt: torch.optim.Adam | None) -> AdamState | None:
     )
 
 
-def compiled(fn: Callable) -> Callable:
-    """`torch.compile` as every learner uses it: inductor, one graph (a graph break is an error,
-    not a silent slowdown), static shapes (the batch size is fixed for a run)."""
-    return torch.compile(fn, backend="inductor", fullgraph=True, dynamic=False)
+# D-PERF-4: inductor writes the graph's wrapper (the code that calls its ~50 fused kernels and
+# ~95 matrix multiplies) in C++ instead of Python. The kernels are the same, so the learner state
+# is bit-identical; at width 64, where a call is mostly overhead, an update runs 1.1-1.3x faster.
+COMPILE_OPTIONS = {"cpp_wrapper": True}
+
+
+def compiled(fn: Callable, options: dict | None = None) -> Callable:
+    """`torch.compile` as every learner uses it: inductor (with `COMPILE_OPTIONS` unless given),
+    one graph (a graph break is an error, not a silent slowdown), static shapes (the batch size is
+    fixed for a run)."""
+    options = dict(COMPILE_OPTIONS if options is None else options)
+    return torch.compile(fn, backend="inductor", fullgraph=True, dynamic=False, options=options)
 
 
 @functools.cache
+def _compiled_with(fn: Callable, options: tuple) -> Callable:
+    return compiled(fn, dict(options))
+
+
 def compiled_function(fn: Callable) -> Callable:
-    """One compiled wrapper per update function for the whole process (all learners share it)."""
-    return compiled(fn)
+    """One compiled wrapper per update function and options for the whole process (all learners
+    share it)."""
+    return _compiled_with(fn, tuple(sorted(COMPILE_OPTIONS.items())))
+
+
+@contextlib.contextmanager
+def compile_options(**options):
+    """Compile (and run) the updates inside with these inductor options instead of
+    `COMPILE_OPTIONS`; the benchmark's side-by-side path without the C++ wrapper (D-PERF-4)."""
+    global COMPILE_OPTIONS
+    saved, COMPILE_OPTIONS = COMPILE_OPTIONS, {**COMPILE_OPTIONS, **options}
+    try:
+        yield
+    finally:
+        COMPILE_OPTIONS = saved

@@ -107,3 +107,23 @@ def test_compiled_updates_match_eager_and_never_recompile():
     for k, v in _flat(again.state_dict()).items():
         assert torch.equal(v, c_state[k]), k
     assert counters["stats"]["unique_graphs"] == graphs
+
+
+@pytest.mark.slow
+def test_cpp_wrapper_runs_the_same_kernels_bit_for_bit():
+    """D-PERF-4: inductor's C++ wrapper (the default) and its Python wrapper call the same kernels,
+    so the learner state after the same updates is bit-identical."""
+    from srlvic.agents import gradient
+
+    assert gradient.COMPILE_OPTIONS.get("cpp_wrapper") is True
+    batches = _batches(N)
+    cpp = _agents(True)
+    _train(cpp, batches)
+    python = _agents(True)
+    graphs = counters["stats"]["unique_graphs"]
+    with gradient.compile_options(cpp_wrapper=False):
+        _train(python, batches)
+    assert counters["stats"]["unique_graphs"] == graphs + 2  # its own graphs, not the C++ ones
+    cpp_state, py_state = _flat(cpp.state_dict()), _flat(python.state_dict())
+    for k, v in cpp_state.items():
+        assert torch.equal(py_state[k], v), k
