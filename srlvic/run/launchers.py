@@ -18,10 +18,8 @@ from srlvic.core import numerics
 from srlvic.run import interrupt
 from srlvic.run.cli import LaunchError, quiet_library_logs
 from srlvic.run.identity import (
-    config_dict,
     load_trial,
     prepare_trial,
-    tuples,
     versions_differ,
 )
 from srlvic.run.progress import TrialView, format_duration, summary_line
@@ -60,7 +58,7 @@ def _note(path: str, message: str) -> None:
 
 
 def run_one(
-    config_data: dict[str, Any],
+    config: ml_collections.ConfigDict,
     path: str,
     progress: Callable[[Mapping[str, Any]], None] | None = None,
     on_stage: Callable[[str, dict], None] | None = None,
@@ -79,7 +77,6 @@ def run_one(
     from srlvic.run.lock import TrialLock
 
     start = time.perf_counter()
-    config = ml_collections.ConfigDict(tuples(config_data))
     stage = on_stage or (lambda name, info: None)
     offline_s: list[float] = []
     counters: dict[str, Any] = {}
@@ -194,7 +191,7 @@ def ensure_offline_dataset(
           file=sys.stderr)
 
 
-def _submitit_task(config_data: dict[str, Any], path: str,
+def _submitit_task(config: ml_collections.ConfigDict, path: str,
                    watch: tuple[int, str | None] | None = None) -> dict[str, Any]:
     """One trial as a submitit job. A stop signal or a full disk comes back as a marker dict
     (submitit would turn the exception into text); `watch` = the launcher's (pid, start): the
@@ -208,7 +205,7 @@ def _submitit_task(config_data: dict[str, Any], path: str,
         interrupt.watch_parent(*watch)
     quiet_library_logs()  # run_one sets the numerics before torch loads, the trainer the threads
     try:
-        return run_one(config_data, path)
+        return run_one(config, path)
     except interrupt.Interrupted as e:
         return {"interrupted": e.signum, "trial_dir": path}
     except DiskFull as e:
@@ -229,7 +226,7 @@ def run_inline(config: ml_collections.ConfigDict, path: str, show_progress: bool
     view = TrialView(config, 0, show_progress)
     view.line(f"starting in {path} (loading torch and the simulator, building the task)")
     try:
-        return run_one(config_dict(config), path, progress=view.episode, on_stage=view.stage)
+        return run_one(config, path, progress=view.episode, on_stage=view.stage)
     finally:
         view.close()
 
@@ -263,7 +260,7 @@ def run_submitit(
     # Local jobs ignore SIGINT (inherited): a Ctrl-C reaches the launcher, which stops them.
     with interrupt.sigint_ignored(), executor.batch():
         for i, (cfg, path) in enumerate(trials):
-            jobs[i] = executor.submit(_submitit_task, config_dict(cfg), path, watch)
+            jobs[i] = executor.submit(_submitit_task, cfg, path, watch)
     for i, job in jobs.items():
         cfg = trials[i][0]
         print(f"[{cfg.name}] seed {cfg.seed}: submitted job {job.job_id}", file=sys.stderr)

@@ -6,6 +6,7 @@ plan from these; neither imports the other (D-ARCH-8).
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from typing import Any
 
@@ -57,6 +58,6 @@ def resolve_scenario(config: ml_collections.ConfigDict, overrides: Mapping[str, 
 
 
 def with_seed(config: ml_collections.ConfigDict, seed: int) -> ml_collections.ConfigDict:
-    config = ml_collections.ConfigDict(config.to_dict())
+    config = copy.deepcopy(config)
     config.seed = seed
     return config

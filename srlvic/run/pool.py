@@ -41,7 +41,7 @@ def _picklable(e: BaseException) -> BaseException:
         return RuntimeError(f"{type(e).__name__}: {e}")
 
 
-def _worker(q, threads: int, config_data: dict[str, Any], path: str, key: int) -> None:
+def _worker(q, threads: int, config: ml_collections.ConfigDict, path: str, key: int) -> None:
     """One trial in a spawned process (the pool's worker)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     interrupt.install((signal.SIGTERM,))
@@ -54,7 +54,7 @@ def _worker(q, threads: int, config_data: dict[str, Any], path: str, key: int) -
 
         quiet_library_logs()
         result = run_one(
-            config_data, path,
+            config, path,
             progress=lambda counters: q.put((key, "episode", dict(counters))),
             on_stage=lambda name, info: q.put((key, "stage", (name, dict(info)))))
         q.put((key, "result", result))
@@ -78,7 +78,6 @@ def run_pool(
     """Runs `trials` in at most `workers` processes, one tqdm line each (module docstring)."""
     import multiprocessing as mp
 
-    from srlvic.run.identity import config_dict
     from srlvic.run.progress import Slots, TrialView, queued_line
 
     ctx = mp.get_context("spawn")
@@ -135,7 +134,7 @@ def run_pool(
                     key = waiting.pop(0)
                     cfg, path = trials[key]
                     proc = ctx.Process(target=_worker, name=f"srlvic-trial-{key}",
-                                       args=(q, threads, config_dict(cfg), path, key))
+                                       args=(q, threads, cfg, path, key))
                     with interrupt.sigint_ignored():
                         proc.start()
                     running[key] = proc
