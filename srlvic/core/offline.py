@@ -52,10 +52,9 @@ CONTACT_COLLECTION_KEYS = ("ball_starts", "contact_starts", "contact_forces")
 # demo_episodes > 0; their transitions carry the point index num_points + 2.
 DEMO_COLLECTION_KEYS = ("demo_episodes", "demo_dp", "demo_stiffness")
 
-# Task keys that only shape the reward (the scripted data stores no reward, so the reward variants
-# of S7 share one dataset) or only the training env (D-START-2's starts, D-LEARN-10's obstacle
-# mass: the collection never uses them; train_start_s, older, stays in the hash so that existing
-# datasets keep their keys).
+# Task keys that only shape the reward (the scripted data stores no reward: the S7 variants share
+# one dataset) or only the training env (D-START-2, D-LEARN-10: the collection never uses them;
+# train_start_s, older, stays in the hash so that existing datasets keep their keys).
 TASK_KEYS_NOT_COLLECTED = ("reward", "c_pos", "c_progress", "r_col", "r_ent", "r_goal",
                            "demo_start_fraction", "demo_start_actions", "demo_start_k",
                            "demo_start_dp", "train_ball_mass_from", "train_ball_mass_steps")
