@@ -143,21 +143,17 @@ def adam_state(opt: torch.optim.Adam | None) -> AdamState | None:
 
 # D-PERF-4: inductor writes the graph's wrapper (the code that calls its ~50 fused kernels and
 # ~95 matrix multiplies) in C++ instead of Python. The kernels are the same, so the learner state
-# is bit-identical; at width 64, where a call is mostly overhead, an update runs 1.1-1.3x faster.
+# is bit-identical; at width 64, where a call is mostly overhead, an update ran 1.03-1.32x faster.
 COMPILE_OPTIONS = {"cpp_wrapper": True}
-
-
-def compiled(fn: Callable, options: dict | None = None) -> Callable:
-    """`torch.compile` as every learner uses it: inductor (with `COMPILE_OPTIONS` unless given),
-    one graph (a graph break is an error, not a silent slowdown), static shapes (the batch size is
-    fixed for a run)."""
-    options = dict(COMPILE_OPTIONS if options is None else options)
-    return torch.compile(fn, backend="inductor", fullgraph=True, dynamic=False, options=options)
 
 
 @functools.cache
 def _compiled_with(fn: Callable, options: tuple) -> Callable:
-    return compiled(fn, dict(options))
+    """`torch.compile` as every learner uses it: inductor with these options, one graph (a graph
+    break is an error, not a silent slowdown), static shapes (the batch size is fixed for a
+    run)."""
+    return torch.compile(fn, backend="inductor", fullgraph=True, dynamic=False,
+                         options=dict(options))
 
 
 def compiled_function(fn: Callable) -> Callable:
