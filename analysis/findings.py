@@ -18,7 +18,10 @@ judged). Then each finding gets a verdict:
   episode that does not violate ends with the peg in front of or inside the ball row.
 - F4: SRL-K1000 succeeds and violates more than SRL-VIC (mean V).
 - F5: the final SRL-VIC policy succeeds in at least 95 of 100 test episodes with at most 1
-  violation, in every seed (the paper: 100 / 100, 0).
+  violation, in every seed (the paper: 100 / 100, 0). The test is the trainer's final test when it
+  has at least 100 episodes, else the largest post-hoc deterministic test of the trial's own layout
+  with at least 100 (`python -m srlvic.evaluate --run=TRIAL --episodes=100`, the same episode
+  seeds; columns `f5_test_*`, D-STUDY-2); a seed with neither leaves F5 not judged.
 
 F1 and F2 also say whether their ranking is settled over seeds: an exact one-sided Mann-Whitney
 test of the ratios against each other role, settled at p <= 0.05 (3 seeds against 3 can just
@@ -48,6 +51,7 @@ from analysis.trialtime import trial_time
 
 ROLES = ("SRL-VIC", "Std_RL-VIC", "SRL-K300", "SRL-K1000")
 TEST_SUCCESSES, TEST_VIOLATIONS = 95, 1  # F5 (per 100 test episodes)
+TEST_EPISODES = 100  # F5: the fewest test episodes it is judged on
 CLAIMS = {
     "F1": "SRL-VIC has the best (S+1)/(V+1), with successes in every seed",
     "F2": "Std_RL-VIC is second, with successes",
@@ -89,7 +93,29 @@ def study_table(runs: Runs, last: int = 50) -> pd.DataFrame:
     table.insert(0, "cohort", [cohort(g, e) for g, e, _ in keys])
     table["ratio"] = (table["successes"] + 1) / (table["violations"] + 1)
     table["hours"] = [info.get(k, (None, None))[1] for k in keys]
+    f5 = [_f5_test(runs, row) for _, row in table.iterrows()]
+    for i, col in enumerate(("f5_test_episodes", "f5_test_successes", "f5_test_violations")):
+        table[col] = pd.array([t[i] for t in f5], dtype="Int64")
     return table.rename(columns={"scenario": "group"})
+
+
+def _f5_test(runs: Runs, row: pd.Series) -> tuple[int | None, int | None, int | None]:
+    """(episodes, successes, violations) of the trial's F5 test (module docstring, D-STUDY-2)."""
+    if row["test_episodes"] >= TEST_EPISODES:
+        return int(row["test_episodes"]), int(row["test_successes"]), int(row["test_violations"])
+    post = runs.evaluation_layouts
+    trial = next((t for t in runs.trials if (t.group, t.experiment, t.seed)
+                  == (row["scenario"], row["experiment"], row["seed"])), None)
+    if post.empty or trial is None:
+        return None, None, None
+    own = post[(post["group"] == row["scenario"]) & (post["experiment"] == row["experiment"])
+               & (post["seed"] == row["seed"])
+               & (post["layout"] == config_value(trial.config, "task.layout"))
+               & (post["episodes_per_seed"] >= TEST_EPISODES)]
+    if own.empty:
+        return None, None, None
+    test = own[own["episodes_per_seed"] == own["episodes_per_seed"].max()]
+    return len(test), int(test["success"].sum()), int(test["violation"].sum())
 
 
 def episode_ends(runs: Runs) -> pd.DataFrame:
@@ -239,13 +265,21 @@ def judge(table: pd.DataFrame, ends: pd.DataFrame) -> list[dict[str, Any]]:
         verdict = "reproduced" if ok else ("not judged" if ok is None else "not reproduced")
         out.append({"id": fid, "claim": CLAIMS[fid], "verdict": verdict, "evidence": evidence})
 
-    def f5() -> tuple[bool, str]:
+    def f5() -> tuple[bool | None, str]:
         v = by["SRL-VIC"]
-        ok = (v["test_successes"].fillna(-1) >= TEST_SUCCESSES) & (
-            v["test_violations"].fillna(10**9) <= TEST_VIOLATIONS)
-        return bool(ok.all()), (f"met in {int(ok.sum())} of {len(v)} seeds; test S "
-                                f"{_per_seed(v, 'test_successes')}, test V "
-                                f"{_per_seed(v, 'test_violations')}")
+        n = v["f5_test_episodes"]
+        ok = (v["f5_test_successes"].fillna(-1) >= TEST_SUCCESSES / TEST_EPISODES * n) & (
+            v["f5_test_violations"].fillna(10**9) <= TEST_VIOLATIONS / TEST_EPISODES * n)
+        evidence = (f"test S {_per_seed(v, 'f5_test_successes')}, test V "
+                    f"{_per_seed(v, 'f5_test_violations')}, of "
+                    f"{_per_seed(v, 'f5_test_episodes')} episodes")
+        if n.isna().any():
+            return None, (f"no test of >= {TEST_EPISODES} episodes in seeds "
+                          + ", ".join(str(int(s)) for s in v.loc[n.isna(), "seed"])
+                          + f" (python -m srlvic.evaluate --episodes={TEST_EPISODES}); "
+                          + evidence)
+        met = ok.fillna(False)
+        return bool(met.all()), f"met in {int(met.sum())} of {len(v)} seeds; {evidence}"
 
     v, k1 = by["SRL-VIC"], by["SRL-K1000"]
     add("F1", lambda: (ranked[0] == "SRL-VIC" and bool((v["successes"] > 0).all()),
@@ -283,6 +317,8 @@ def findings_markdown(table: pd.DataFrame, verdicts: dict[str, list[dict[str, An
     cols = ["cohort", "role", "experiment", "seed", "episodes", "env_steps", "successes",
             "violations", "ratio", "first_success", f"success_last{last}", "recovery_share",
             "hours", "test_successes", "test_violations"]
+    cols += [c for c in ("f5_test_episodes", "f5_test_successes", "f5_test_violations")
+             if c in table and (table[c] != table["test_" + c[8:]]).fillna(True).any()]
     cols += [c for c in ("test_stochastic_successes", "test_stochastic_violations")
              if c in table and table[c].notna().any()]
     md = ["## Study table", "", _md_table(table.sort_values(["cohort", "role", "seed"])[cols]),

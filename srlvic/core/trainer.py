@@ -41,7 +41,7 @@ import torch
 
 from srlvic.agents import update_risk
 from srlvic.agents.noise import powerlaw_noise
-from srlvic.core import checkpoints, compiling, offline, records
+from srlvic.core import checkpoints, compiling, offline, records, run_record
 from srlvic.core.final_test import final_test
 from srlvic.core.obs import ObsScaler
 from srlvic.core.rollout import (  # noqa: F401  FINAL_TEST_SEED_BASE: re-exported for the tools
@@ -301,8 +301,7 @@ def open_trial(config, trial_dir: Path, on_stage: Stage | None) -> tuple[TrialRu
     seed = int(config.seed)
     torch.set_num_threads(int(config.agent.torch_threads))
     torch.manual_seed(seed)
-    if not (trial_dir / "config.json").exists():  # the launcher normally writes it (S37)
-        records.write_json_atomic(trial_dir / "config.json", {"config": config.to_dict()})
+    run_record.write_once(config, trial_dir)  # the launcher normally wrote it already (S37)
     env = make_env(config, derived_seed(seed, TRAIN_ENV), training=True)
     eval_env = make_env(config, eval_env_seed(seed))
     records.write_json_atomic(trial_dir / "maze.json", env.layout.as_dict())

@@ -11,60 +11,20 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
-import time
-from collections.abc import Mapping
 from typing import Any
 
 import ml_collections
 
-from analysis import confighash
-from srlvic.core import numerics, records
-from srlvic.run.cli import REPO, LaunchError
+from srlvic.core import run_record
+from srlvic.core.run_record import CONFIG_FILE, config_hash, package_versions
+from srlvic.run.cli import LaunchError
 
-CONFIG_FILE = "config.json"
 DONE_FILE = "DONE"
-VERSION_PACKAGES = (
-    "torch", "mujoco", "dm_control", "numpy", "ml_collections", "absl-py", "submitit",
-)
-
-
-def _canonical(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _canonical(v) for k, v in value.items()}
-    if isinstance(value, (tuple, list)):
-        return [_canonical(v) for v in value]
-    return value
-
-
-def config_dict(config: ml_collections.ConfigDict) -> dict[str, Any]:
-    """The resolved config as plain JSON data (tuples become lists)."""
-    return _canonical(config.to_dict())
-
-
-def config_hash(config: ml_collections.ConfigDict | Mapping[str, Any]) -> str:
-    """sha256 of the canonical JSON of the whole resolved config, seed included (trial identity),
-    without the keys that cannot act on it (`analysis.confighash`, shared with the analysis)."""
-    d = config_dict(config) if isinstance(config, ml_collections.ConfigDict) else _canonical(config)
-    return confighash.config_hash(d)
 
 
 def trial_dir(workdir: str, config: ml_collections.ConfigDict) -> str:
     """S36: DIR/<config.name>/seed_<n>/."""
     return os.path.join(workdir, config.name, f"seed_{config.seed}")
-
-
-def package_versions() -> dict[str, str | None]:
-    from importlib import metadata
-
-    versions: dict[str, str | None] = {"python": sys.version.split()[0]}
-    for name in VERSION_PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = None
-    return versions
 
 
 def versions_differ(path: str, running: dict[str, str | None] | None = None) -> str:
@@ -83,38 +43,6 @@ def compare_versions(recorded: dict[str, Any], running: dict[str, Any]) -> str:
     pairs = [f"{k} {recorded[k]} -> {running.get(k)}" for k in sorted(recorded)
              if k in running and recorded[k] != running.get(k)]
     return ", ".join(pairs)
-
-
-def git_commit() -> dict[str, Any] | None:
-    """The source tree's commit and whether it had uncommitted changes, or None outside git."""
-    root = REPO
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10
-        )
-        if commit.returncode != 0:
-            return None
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=root, capture_output=True, text=True, timeout=10,
-        )
-        return {"commit": commit.stdout.strip(), "dirty": bool(dirty.stdout.strip())}
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
-def run_record(config: ml_collections.ConfigDict) -> dict[str, Any]:
-    """S37 config.json: resolved config, its hash, package versions and the git commit."""
-    return {
-        "name": config.name,
-        "seed": config.seed,
-        "config_hash": config_hash(config),
-        "config": config_dict(config),
-        "versions": package_versions(),
-        "numerics": numerics.record(),  # D-REPRO-1: what agent.reproducible set in this process
-        "git": git_commit(),
-        "created_unix": time.time(),
-    }
 
 
 def tuples(value: Any) -> Any:
@@ -178,10 +106,7 @@ def trial_state(path: str, config: ml_collections.ConfigDict) -> str:
 
 def prepare_trial(config: ml_collections.ConfigDict, path: str) -> None:
     """Creates the trial directory and its config.json (once; a resumed trial keeps its record)."""
-    os.makedirs(path, exist_ok=True)
-    record_path = os.path.join(path, CONFIG_FILE)
-    if not os.path.isfile(record_path):
-        records.write_json_atomic(record_path, run_record(config))
+    run_record.write_once(config, path)
 
 
 def load_trial(run: str, finished: bool = True):

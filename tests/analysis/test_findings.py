@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -126,6 +127,40 @@ def test_f5_thresholds(tmp_path):
     assert _verdicts(_study(tmp_path / "a", vic_test=(95, 1)))["F5"] == "reproduced"
     assert _verdicts(_study(tmp_path / "b", vic_test=(94, 0)))["F5"] == "not reproduced"
     assert _verdicts(_study(tmp_path / "c", vic_test=(99, 2)))["F5"] == "not reproduced"
+
+
+def test_f5_reads_a_posthoc_100_episode_test_of_the_own_layout(tmp_path):
+    """A 20-episode trainer test is too short for F5: the post-hoc 100-episode test of the
+    trial's own layout decides; one of another layout, or a seed without one, does not."""
+    _study(tmp_path, vic_test=(20, 0))
+    trials = sorted((tmp_path / "srl_vic-quick").glob("seed_*"))
+    for trial in trials:
+        _test(20, 0, n=20).to_csv(trial / "evaluation.csv", index=False)
+    _test(100, 0).to_csv(trials[0] / "evaluation_shape_1_100ep.csv", index=False)
+    _test(100, 0).to_csv(trials[1] / "evaluation_shape_2_100ep.csv", index=False)
+
+    def f5():
+        runs = load_runs(tmp_path)
+        table = findings.study_table(runs)
+        (_, found), = findings.judge_all(table, findings.episode_ends(runs)).items()
+        return table[table["role"] == "SRL-VIC"], {f["id"]: f for f in found}["F5"]
+
+    table, got = f5()
+    assert list(table["f5_test_episodes"].astype("float").fillna(-1)) == [-1, -1]
+    assert got["verdict"] == "not judged" and "seeds 0, 1" in got["evidence"]
+    for trial in trials:  # the trial's own layout (the synthetic configs name none: shape_1)
+        meta = json.loads((trial / "config.json").read_text())
+        meta["config"]["task"]["layout"] = "shape_1"
+        (trial / "config.json").write_text(json.dumps(meta))
+    table, got = f5()
+    assert list(table["f5_test_episodes"].astype("float").fillna(-1)) == [100, -1]
+    assert got["verdict"] == "not judged" and "seeds 1 " in got["evidence"]
+    _test(94, 0).to_csv(trials[1] / "evaluation_shape_1_100ep.csv", index=False)
+    table, got = f5()
+    assert list(table["f5_test_successes"]) == [100, 94]
+    assert got["verdict"] == "not reproduced" and "met in 1 of 2 seeds" in got["evidence"]
+    _test(96, 1).to_csv(trials[1] / "evaluation_shape_1_100ep.csv", index=False)
+    assert f5()[1]["verdict"] == "reproduced"
 
 
 def test_episode_ends_measure_peg_and_ball_progress(tmp_path):

@@ -13,6 +13,7 @@ import time
 import pytest
 
 from experiments import srl_vic, std_rl_vic
+from srlvic.core import run_record
 from srlvic.core.train_state import TrainState
 from srlvic.run import bounds, cli, config_checks, identity, plan, study
 from tasks import layouts
@@ -105,7 +106,7 @@ def test_the_constraint_buffer_must_hold_the_offline_data():
 
 def test_a_zero_constraint_capacity_keeps_every_trial_identity():
     config = srl_vic.get_config("quick")
-    plain = identity.config_dict(config)
+    plain = run_record.config_dict(config)
     assert plain["agent"].pop("constraint_capacity") == 0
     assert identity.config_hash(config) == identity.config_hash(plain)
     config.agent.constraint_capacity = 20000

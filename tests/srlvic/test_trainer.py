@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from experiments import base
-from srlvic.core import records, train_state, trainer
+from srlvic.core import records, run_record, train_state, trainer
 
 
 def smoke_config(dataset_dir, episodes: int = 3, algorithm: str = "recovery_rl"):
@@ -64,6 +64,9 @@ def test_smoke_trial_writes_consistent_records(tmp_path):
         assert (trial / name).exists(), name
     assert any(p.name.startswith("events.out.tfevents") for p in (trial / "tb").iterdir())
     assert len(list((tmp_path / "datasets").glob("offline_*.npz"))) == 1
+    record = json.loads((trial / "config.json").read_text())  # without the launcher: its record
+    assert record["config_hash"] == run_record.config_hash(config) and record["seed"] == 3
+    assert record["versions"]["torch"] and "numerics" in record
 
     ep = pd.read_csv(trial / "episodes.csv")
     _check_rows(ep, records.EPISODE_COLUMNS, horizon)
