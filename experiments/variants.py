@@ -2,8 +2,11 @@
 
 An experiment file declares what makes it differ from `base.py`; this helper applies the protocol
 variant named after the colon in `--config=experiments/<file>.py:<variant>` and sets the run name
-`<file stem>-<variant>` (S36). Variants only scale the protocol (episodes, updates per step, network
-width, horizon and the size of the offline stage); they never change the task (S26).
+`<file stem>-<variant>` (S36). Variants never change the task (S26): `paper` is the paper's
+protocol and learner, `smoke` the smallest end-to-end run, and `quick` the laptop-scale protocol
+with the learner set measured on the `paper` rung (D-LEARN-11), the same for all four experiments.
+The task's training choices (the reward, exploring starts) are the quick study's
+(`experiments/studies/quick.py`).
 """
 
 from __future__ import annotations
@@ -15,23 +18,36 @@ import ml_collections
 VARIANTS = ("paper", "quick", "smoke")
 DEFAULT_VARIANT = "paper"
 
+# `quick` before it took the learner set (D-LEARN-11): 4 updates per step, 10,000 steps, no
+# levers, the 100-episode final test both ways and Recovery RL's gate. A study measured under it
+# declares these as overrides, so it still resolves to the trials it recorded (same identity).
+EARLIER_QUICK = {
+    "agent.updates_per_step": 4, "protocol.step_budget": 10_000, "protocol.episodes": 250,
+    "agent.offline_task_fraction": 0.0, "agent.critic_layernorm": False,
+    "offline.contact_starts": 0.0, "offline.ball_starts": 0.0,
+    "protocol.final_test_episodes": 100, "protocol.final_test_stochastic_episodes": 100,
+    "agent.recovery_loss_action": "raw", "agent.gate_recheck": False,
+    "agent.gate_relieve": False, "agent.gate_relieve_retreat": 0.0,
+}
+
 
 def _quick(config: ml_collections.ConfigDict) -> None:
-    """S26 scaled protocol: 4 experiments x 3 seeds in <= 2 h on 2 cores (2 trials at once)."""
-    # S26 lever "episodes": 1500 -> 250 (the paper's curves flatten after a few hundred).
-    config.protocol.episodes = 250
+    """S26 scaled protocol with the learner set of D-LEARN-11 (docs/decisions.md, docs/ladder.md
+    "Ten updates per step"): 20,000 environment steps, 10 updates per step, width 64."""
+    # S26 lever "episodes": 1500 -> 500, an upper bound: the step budget ends training first.
+    config.protocol.episodes = 500
     # S26 lever "horizon": 500 -> 150 actions; shape-1 needs >= 24 actions (70 cm at <= 3 cm each)
     # and the K = 1000 follower needs 93 through the balls (150 >= 1.5 x 93, docs/calibration.md).
     config.task.horizon = 150
-    # S26 lever "updates per step": 10 -> 4 (the updates dominate the cost of a step; the SAC
-    # surrogate of the maze learned reliably at 4 and not at 1: docs/ladder.md).
-    config.agent.updates_per_step = 4
+    # S26 lever "updates per step": the paper's 10 (D-LEARN-11: at 4 the paper rung was learned
+    # in 1 of 6 trials, at 10 in 5 of 6; the updates dominate the cost of a step).
+    config.agent.updates_per_step = 10
     # S19 option: learned temperature (with the progress reward it learned faster than the fixed
     # 0.2 in the surrogate study; docs/decisions.md, ladder).
     config.agent.learn_alpha = True
-    # Deterministic budget: no episode starts after 10000 environment steps, so a trial whose
-    # policy runs to the horizon costs at most ~12 min on one core (never a wall-clock cap).
-    config.protocol.step_budget = 10_000
+    # Deterministic budget: no episode starts after 20000 environment steps (never a wall-clock
+    # cap); a trial took 19-54 min with another on the second core (D-LEARN-11).
+    config.protocol.step_budget = 20_000
     # S26 lever "network width": 256 -> 64 for SAC, Q_risk and the recovery policy.
     config.agent.hidden = 64
     config.agent.risk_hidden = 64
@@ -45,6 +61,29 @@ def _quick(config: ml_collections.ConfigDict) -> None:
     config.protocol.eval_every = 25
     # Per-step rows every 25th episode so the scaled run still gets ~10 trajectories (S31).
     config.protocol.steps_every = 25
+    _learner_set(config)
+
+
+def _learner_set(config: ml_collections.ConfigDict) -> None:
+    """The sample-efficiency levers and the safety layer's options `quick` runs (D-LEARN-11)."""
+    # D-LEARN-1: half of every task batch from the scripted offline transitions (RLPD-style),
+    # their rewards recomputed under the trial's reward; D-LEARN-2: LayerNorm in the critics.
+    config.agent.offline_task_fraction = 0.5
+    config.agent.critic_layernorm = True
+    # D-SAFE-4: offline moves that start pressed into a contact, or in front of the balls.
+    config.offline.contact_starts = 0.2
+    config.offline.ball_starts = 0.2
+    # D-LEARN-4: a 20-episode deterministic final test (the mean action replays nearly one path);
+    # F5's 100 episodes come from `srlvic.evaluate --episodes=100` (D-STUDY-2).
+    config.protocol.final_test_episodes = 20
+    config.protocol.final_test_stochastic_episodes = 0
+    if config.agent.algorithm == "recovery_rl":
+        # D-SAFE-1, -3, -9: the recovery loss on the executed action, the gate's re-check, and the
+        # relief with a 9 mm retreat from the measured contact.
+        config.agent.recovery_loss_action = "executed"
+        config.agent.gate_recheck = True
+        config.agent.gate_relieve = True
+        config.agent.gate_relieve_retreat = 0.3
 
 
 def _smoke(config: ml_collections.ConfigDict) -> None:

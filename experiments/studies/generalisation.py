@@ -14,6 +14,8 @@ The matrices and the transfer test then run on the finished trials (`srlvic.gene
 
 from __future__ import annotations
 
+from experiments.variants import EARLIER_QUICK
+
 COHORTS = (
     "srl_vic",
     {"experiment": "srl_vic", "suffix": "gen", "overrides": {"task.layout": "gen:*"}},
@@ -27,11 +29,12 @@ def get_study(variant: str | None = None) -> dict:
         "experiments": COHORTS,
         "variant": "quick",
         "seeds": "0-2",
-        "overrides": {"task.reward": "progress"},
+        "overrides": {**EARLIER_QUICK, "task.reward": "progress"},
         "grid": {},
     }
     if variant == "smoke":
-        study.update(name="generalisation-smoke", variant="smoke", seeds="0")
+        study.update(name="generalisation-smoke", variant="smoke", seeds="0",
+                     overrides={"task.reward": "progress"})
     elif variant not in (None, "", "quick"):
         raise ValueError(f"unknown study variant {variant!r} (allowed: quick, smoke)")
     return study

@@ -15,6 +15,7 @@ same task, budget and levers for both:
 from __future__ import annotations
 
 from experiments.studies.safety_layer import GATE, LEVERS
+from experiments.variants import EARLIER_QUICK
 
 RETREAT = {**GATE, "agent.gate_relieve": True, "agent.gate_relieve_retreat": 0.3}
 REWARD = {"task.c_progress": 3000.0}
@@ -25,6 +26,7 @@ COHORTS = (
 )
 
 OVERRIDES = {
+    **EARLIER_QUICK,
     **LEVERS,
     **REWARD,
     "protocol.step_budget": 20_000,

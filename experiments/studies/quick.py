@@ -1,15 +1,21 @@
-"""The quick study: the paper's four experiments x 3 seeds on the `quick` protocol (S26).
+"""The quick study: the paper's four experiments x 3 seeds on the `quick` protocol (S26) and its
+learner set (D-LEARN-11), on the `paper` scenario, with the task's training choices of the ladder:
+the progress reward at c_progress = 3000 per metre (D-LEARN-11) and exploring starts up to 0.25 m
+for training episodes (D-START-1; evaluations and the final test start at the entrance).
 
     python -m srlvic.study --study=experiments/studies/quick.py[:smoke] --workdir=DIR
+    python -m srlvic.evaluate --run=DIR/srl_vic-quick/seed_<n> --episodes=100   # F5 (D-STUDY-2)
+    python -m analysis.findings --runs=DIR
 
 Variants: `:quick` (default) and `:smoke` (every experiment at smoke scale, one seed; tests).
-The ladder's reward variant is the same study with one more shared override, from the command
-line: `--set=task.reward=progress` (see `srlvic.study`).
+The paper's own reward is the same study with one more shared override, from the command line:
+`--set=task.reward=paper` (see `srlvic.study`).
 """
 
 from __future__ import annotations
 
 EXPERIMENTS = ("srl_vic", "std_rl_vic", "srl_k300", "srl_k1000")
+TASK = {"task.reward": "progress", "task.c_progress": 3000.0, "task.train_start_s": 0.25}
 
 
 def get_study(variant: str | None = None) -> dict:
@@ -20,7 +26,7 @@ def get_study(variant: str | None = None) -> dict:
         "variant": "quick",
         "seeds": "0-2",
         # Config overrides shared by every trial (dotted paths), applied after the variant.
-        "overrides": {"task.reward": "paper"},
+        "overrides": dict(TASK),
         # Optional grid: dotted path -> values; every grid point is its own trial name,
         # e.g. {"agent.eps_risk": (0.5, 0.6, 0.7)} (applies to the Recovery RL experiments only).
         "grid": {},

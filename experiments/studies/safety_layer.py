@@ -19,6 +19,8 @@ training records carry the measurement). `docs/ladder.md` has the figures.
 
 from __future__ import annotations
 
+from experiments.variants import EARLIER_QUICK
+
 GATE = {"agent.recovery_loss_action": "executed", "agent.gate_recheck": True}
 RELIEVE = {**GATE, "agent.gate_relieve": True}
 
@@ -48,7 +50,7 @@ def get_study(variant: str | None = None) -> dict:
         "experiments": COHORTS,
         "variant": "quick",
         "seeds": "0-2",
-        "overrides": dict(LEVERS),
+        "overrides": {**EARLIER_QUICK, **LEVERS},
         "grid": {},
     }
     if variant == "smoke":

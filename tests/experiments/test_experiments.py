@@ -32,6 +32,13 @@ QUICK_LEVERS = {
     "protocol.eval_every", "protocol.steps_every",
     # the ladder's levers beyond S26: learned temperature (S19 option), a deterministic budget
     "agent.learn_alpha", "protocol.step_budget",
+    # the learner set of D-LEARN-11: offline data in the task batches, LayerNorm critics, offline
+    # moves in contact, a 20-episode final test, and the safety layer's options (Recovery RL only)
+    "agent.offline_task_fraction", "agent.critic_layernorm", "offline.contact_starts",
+    "offline.ball_starts", "protocol.final_test_episodes",
+    "protocol.final_test_stochastic_episodes",
+    "agent.recovery_loss_action", "agent.gate_recheck", "agent.gate_relieve",
+    "agent.gate_relieve_retreat",
 }
 
 

@@ -32,6 +32,8 @@ from srlvic.core import numerics
 out, repro, datasets = Path(sys.argv[1]), sys.argv[2] == "1", sys.argv[3]
 config = srl_vic.get_config("quick")
 config.agent.reproducible = repro
+config.offline.contact_starts = config.offline.ball_starts = 0.0  # plain moves: a quick collection
+config.agent.offline_task_fraction = 0.0  # pre-training alone (no task buffer to fill)
 config.offline.transitions = 2000
 config.offline.pretrain_updates = 200
 config.offline.dataset_dir = datasets
