@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -56,6 +56,38 @@ class EpisodeResult:
     step_rows: list[dict[str, Any]]
 
 
+class Actor(Protocol):
+    """What acts in an episode (acme's actor): the task action for a scaled observation, and each
+    step's transition once the environment has answered."""
+
+    def act(self, obs_s: np.ndarray) -> np.ndarray: ...
+
+    def observe(self, transition: Transition) -> None: ...
+
+
+class Learner(Protocol):
+    """What learns while an episode runs: its updates before each action (S20)."""
+
+    def update(self) -> None: ...
+
+
+class PolicyActor:
+    """A trained policy that acts and stores nothing (evaluations, final test, tools); `before_act`
+    runs before each action (srlvic.video snapshots the state there)."""
+
+    def __init__(self, policy, deterministic: bool,
+                 before_act: Callable[[], None] | None = None) -> None:
+        self.policy, self.deterministic, self.before_act = policy, deterministic, before_act
+
+    def act(self, obs_s: np.ndarray) -> np.ndarray:
+        if self.before_act is not None:
+            self.before_act()
+        return self.policy.act(obs_s, self.deterministic)
+
+    def observe(self, transition: Transition) -> None:
+        pass
+
+
 def _step_row(episode: int, step: int, obs: np.ndarray, info: dict, risk: float, recovered: bool,
               reward: float) -> dict[str, Any]:
     fx, fy, fz, tx, ty, tz, px, py, pz = (float(v) for v in obs)
@@ -70,12 +102,11 @@ def _step_row(episode: int, step: int, obs: np.ndarray, info: dict, risk: float,
 
 
 def run_episode(
-    env, scaler: ObsScaler, gate, act: Callable[[np.ndarray], np.ndarray], deterministic: bool, *,
-    seed: int, episode: int, record_steps: bool,
-    before_step: Callable[[], None] | None = None,
-    after_step: Callable[[Transition], None] | None = None,
+    env, scaler: ObsScaler, gate, actor: Actor, deterministic: bool, *,
+    seed: int, episode: int, record_steps: bool, learner: Learner | None = None,
 ) -> EpisodeResult:
-    """One episode: (before_step) -> a_task = act(s_scaled) -> gate -> env.step -> (after_step).
+    """One episode: (learner.update) -> a_task = actor.act(s_scaled) -> gate -> env.step ->
+    actor.observe(transition).
 
     The per-episode row follows S37; steps.csv rows record the observation AFTER each action
     (step = 1..T) with that action's K*, dP, risk and gate decision.
@@ -89,9 +120,9 @@ def run_episode(
     info: dict = {"success": False, "violation": False, "left_entrance": False, "sim_time_s": 0.0}
     step_rows: list[dict] = []
     while True:
-        if before_step is not None:
-            before_step()
-        a_task = act(obs_s)
+        if learner is not None:
+            learner.update()
+        a_task = actor.act(obs_s)
         a_exec, recovered, risk = gate.select(obs_s, a_task, deterministic)
         next_obs, reward, terminated, truncated, info = env.step(a_exec)
         next_obs_s = scaler(next_obs)
@@ -99,10 +130,9 @@ def run_episode(
         ret += float(reward)
         recovery_steps += int(recovered)
         progress = max(progress, float(info["progress_m"]))
-        if after_step is not None:
-            after_step(Transition(obs_s, a_task, a_exec, float(reward),
-                                  float(bool(info["violation"])), next_obs_s,
-                                  0.0 if terminated else 1.0))
+        actor.observe(Transition(obs_s, a_task, a_exec, float(reward),
+                                 float(bool(info["violation"])), next_obs_s,
+                                 0.0 if terminated else 1.0))
         if record_steps:
             step_rows.append(_step_row(episode, steps, next_obs, info, risk, recovered, reward))
         obs, obs_s = next_obs, next_obs_s
@@ -148,7 +178,7 @@ def evaluate_policy(
     a = config.agent
     scaler = ObsScaler.from_agent(a)
     gate = gate if gate is not None else make_gate(agents, float(a.eps_risk), gate_options(a))
-    policy, seed = agents.task_policy, int(config.seed)
+    actor, seed = PolicyActor(agents.task_policy, deterministic, before_step), int(config.seed)
     generators = [] if deterministic else _policy_generators(agents)
     saved = [g.get_state() for g in generators]
     rows = []
@@ -157,11 +187,8 @@ def evaluate_policy(
             env.seed(derived_seed(seed, EVAL_ENV, *seed_base, i))
             for j, g in enumerate(generators):
                 g.manual_seed(derived_seed(seed, EVAL_ENV, *seed_base, i, POLICY_NOISE, j))
-            res = run_episode(
-                env, scaler, gate, lambda s: policy.act(s, deterministic), deterministic,
-                seed=seed, episode=i, record_steps=steps_out is not None,
-                before_step=before_step,
-            )
+            res = run_episode(env, scaler, gate, actor, deterministic, seed=seed, episode=i,
+                              record_steps=steps_out is not None)
             rows.append(res.row)
             if on_episode is not None:  # the console's progress (final test)
                 on_episode(res.row)

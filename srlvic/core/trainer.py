@@ -177,19 +177,39 @@ def train_episode(run: TrialRun, state: TrainState) -> EpisodeResult:
     run.env.seed(derived_seed(seed, TRAIN_ENV, ep))
     # D-LEARN-10: this episode's obstacle mass (1 x unless the curriculum is on).
     run.env.task.ball_mass_scale = train_mass_scale(config.task, state.counters.global_step)
-    noise = episode_noise(config, ep)
-    steps = iter(range(int(config.task.horizon)))
-
-    def act(obs_s: np.ndarray) -> np.ndarray:
-        row = next(steps)
-        return explore_action(config, state, obs_s, None if noise is None else noise[row])
-
     return run_episode(
-        run.env, run.scaler, state.gate, act, False,
+        run.env, run.scaler, state.gate, ExplorationActor(config, state, episode_noise(config, ep)),
+        False,
         seed=seed, episode=ep,
         record_steps=_steps_selected(ep, int(proto.steps_every), int(proto.episodes)),
-        before_step=lambda: update_step(run, state), after_step=lambda t: store_step(state, t),
+        learner=TrialLearner(run, state),
     )
+
+
+class ExplorationActor:
+    """The training episode's actor: the exploration action of step t from this episode's noise
+    (S19), and every transition into the buffers (store_step, S16-S17)."""
+
+    def __init__(self, config, state: TrainState, noise: np.ndarray | None) -> None:
+        self.config, self.state, self.noise, self.t = config, state, noise, 0
+
+    def act(self, obs_s: np.ndarray) -> np.ndarray:
+        row, self.t = self.t, self.t + 1
+        return explore_action(self.config, self.state, obs_s,
+                              None if self.noise is None else self.noise[row])
+
+    def observe(self, transition: Transition) -> None:
+        store_step(self.state, transition)
+
+
+class TrialLearner:
+    """The trial's learners: `update` is update_step (the updates of one environment step, S20)."""
+
+    def __init__(self, run: TrialRun, state: TrainState) -> None:
+        self.run, self.state = run, state
+
+    def update(self) -> None:
+        update_step(self.run, self.state)
 
 
 def record_episode(run: TrialRun, state: TrainState, res: EpisodeResult) -> None:

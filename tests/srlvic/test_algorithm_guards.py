@@ -39,16 +39,22 @@ def _state_and_env(tmp_path, eps_risk: float):
     return config, state, env, ObsScaler.from_agent(config.agent)
 
 
+class _Recording:
+    """An actor that acts with `act` and stores each transition as training does."""
+
+    def __init__(self, state, act):
+        self.state, self.act, self.transitions = state, act, []
+
+    def observe(self, t):
+        self.transitions.append(t)
+        trainer.store_step(self.state, t)
+
+
 def _episode(state, env, scaler, act, spy):
-    transitions = []
-
-    def after(t):
-        transitions.append(t)
-        trainer.store_step(state, t)
-
-    res = rollout.run_episode(env, scaler, spy, act, False, seed=0, episode=0,
-                              record_steps=False, after_step=after)
-    return res, transitions
+    actor = _Recording(state, act)
+    res = rollout.run_episode(env, scaler, spy, actor, False, seed=0, episode=0,
+                              record_steps=False)
+    return res, actor.transitions
 
 
 @pytest.mark.parametrize("eps_risk", [-1.0, 0.5])

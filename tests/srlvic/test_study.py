@@ -92,7 +92,7 @@ def test_committed_study_trials_are_not_mixed_with_todays_task():
 
     from srlvic.run import identity
 
-    runs = "results/quick/progress"
+    runs = "results/quick/earlier/progress"
     for cfg_file in sorted(glob.glob(f"{runs}/*/seed_*/config.json")):
         meta = json.load(open(cfg_file))
         assert identity.config_hash(meta["config"]) == meta["config_hash"], cfg_file
