@@ -216,6 +216,17 @@ def by_force(rows: pd.DataFrame) -> pd.DataFrame:
                              else c, ignore_index=True)
 
 
+def online_recovery_rows(frame: pd.DataFrame) -> pd.DataFrame:
+    """The recovery steps of a per-step frame (record_figures' input: every online step from the
+    checkpoint's buffers) as audit rows of kind 'online', so by_force splits what the recovery
+    did in training by |F| too."""
+    rec = frame[frame["recovery"]]
+    return pd.DataFrame({
+        "kind": "online", "f_before": rec["f_before"], "f_after": rec["f_after"],
+        "relieves": rec["f_after"] < rec["f_before"], "violation": rec["violation"],
+        "into_contact": into_contact(rec["dpx"], rec["dpy"], rec["fx_before"], rec["fy_before"])})
+
+
 # -- the figure ----------------------------------------------------------------------------------
 def audit_figure(rows: pd.DataFrame, runs: dict[str, list[int]], path: str | Path,
                  title: str = "") -> Path:

@@ -327,7 +327,8 @@ def audit_run(run: str, n_states: int, grid: int, forces: Sequence[float], out: 
     out_dir.mkdir(parents=True, exist_ok=True)
     records.write_csv_atomic(out_dir / ROWS_CSV, rows, ROW_COLUMNS)
     records.write_csv_atomic(out_dir / CALIBRATION_CSV, cal, list(cal.columns))
-    force_table = safety.by_force(rows)
+    force_table = safety.by_force(rows if buf_frame is None else pd.concat(
+        [rows, safety.online_recovery_rows(buf_frame)], ignore_index=True))
     records.write_csv_atomic(out_dir / BY_FORCE_CSV, force_table, list(force_table.columns))
     records.write_csv_atomic(out_dir / SUMMARY_CSV, [flat], list(flat))
     summary = {"flat": flat, "unreached_contact_states": unreached, "states": n_states,

@@ -106,6 +106,21 @@ def test_by_force_splits_the_in_contact_actions_by_kind_and_force():
     assert table.loc[("task", "[15.0, 20.0)"), "violates"] == 1.0
 
 
+def test_online_recovery_steps_become_rows_of_their_own_kind():
+    frame = pd.DataFrame({
+        "episode": [0, 0, 0, 1], "step": [1, 2, 3, 1], "recovery": [True, False, True, True],
+        "fx_before": [6.0, 6.0, 0.0, -2.0], "fy_before": [8.0, 0.0, 0.0, 0.0],
+        "f_after": [2.0, 1.0, 0.0, 3.0], "dpx": [-0.6, 1.0, 0.2, 1.0],
+        "dpy": [-0.8, 0.0, 0.0, 0.0], "violation": [False, False, False, True]})
+    frame["f_before"] = np.hypot(frame["fx_before"], frame["fy_before"])
+    rows = safety.online_recovery_rows(frame)
+    assert rows["kind"].tolist() == ["online"] * 3 and rows["relieves"].tolist() == [1, 0, 0]
+    assert rows["into_contact"].tolist() == [True, False, True]
+    table = safety.by_force(rows).set_index(["kind", "f_bin"])  # the step at 0 N is not in contact
+    assert table.loc[("online", "[10.0, 15.0)"), "relieves"] == 1.0
+    assert table.loc[("online", "[1.0, 5.0)"), "violates"] == 1.0
+
+
 def test_a_move_along_the_contact_to_float_precision_is_not_into_it():
     # The gate's relief (D-SAFE-9) leaves dot products of about 1e-7 once stored in float32:
     # along the wall, not into it.

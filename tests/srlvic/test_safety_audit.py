@@ -94,6 +94,11 @@ def test_audit_of_a_smoke_trial(trial):
     by_force = pd.read_csv(out / safety_audit.BY_FORCE_CSV)  # the same actions, split by |F|
     recovery = by_force[by_force["kind"] == "recovery"]
     assert recovery["actions"].sum() == f["recovery_in_contact"]
+    online = by_force[by_force["kind"] == "online"]  # the training's recovery steps, split too
+    assert online["actions"].sum() == f["buffer_in_contact_recovery"]
+    if len(online):
+        share = (online["relieves"] * online["actions"]).sum() / online["actions"].sum()
+        assert abs(share - f["buffer_in_contact_recovery_relieves"]) < 1e-9
     assert [r["actions"] for r in summary["by_force"]] == by_force["actions"].tolist()
     for prefix in ("records", "buffer"):
         for name in ("relieves", "into_contact", "violates"):

@@ -101,6 +101,21 @@ def test_committed_study_trials_are_not_mixed_with_todays_task():
                          {"task.reward": "progress"})
 
 
+def test_the_committed_quick_study_is_todays_quick_study():
+    """results/quick/progress holds today's quick study (D-VAR-1): with the dataset directory its
+    trials ran with, every trial of `experiments/studies/quick.py` resolves there as finished
+    (same config hash), so a rerun of the study command skips them all."""
+    import json
+
+    runs = "results/quick/progress"
+    records = sorted(glob.glob(f"{runs}/*/seed_*/config.json"))
+    assert len(records) == 12
+    dataset_dir = json.load(open(records[0]))["config"]["offline"]["dataset_dir"]
+    trials = S.resolve_trials(S.load_study("experiments/studies/quick.py"), runs,
+                              {"offline.dataset_dir": dataset_dir})
+    assert len(trials) == 12 and [t[2] for t in trials] == ["done"] * 12
+
+
 def test_cohort_entries_get_their_own_overrides_and_names(tmp_path):
     study = {"name": "c", "variant": "smoke", "seeds": "0", "overrides": {"task.reward": "paper"},
              "grid": {}, "experiments": [
