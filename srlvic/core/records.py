@@ -79,13 +79,15 @@ FILE_MODE = _FILE_MODE  # for writers of other kinds (srlvic.video)
 
 def write_atomic(
     path: str | os.PathLike, write: Callable[[IO[bytes]], None],
-    before_replace: Callable[[], None] | None = None,
+    before_replace: Callable[[], None] | None = None, exclusive: bool = False,
 ) -> None:
     """Calls `write(file)` on a temp file beside `path`, fsyncs it and renames it onto `path`.
 
     Two processes writing the same path each use their own temp file; the last rename wins and
     neither can leave a partial file behind. `before_replace()` runs once the temp file is complete
-    (the checkpoint rotation latest -> previous, srlvic.core.checkpoints).
+    (the checkpoint rotation latest -> previous, srlvic.core.checkpoints). `exclusive`: the temp
+    file is hard-linked to `path` instead, which fails with FileExistsError (and leaves the file
+    there as it was) when another process wrote `path` meanwhile.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -98,7 +100,11 @@ def write_atomic(
             os.fsync(f.fileno())
         if before_replace is not None:
             before_replace()
-        os.replace(tmp, path)
+        if exclusive:
+            os.link(tmp, path)
+            os.unlink(tmp)
+        else:
+            os.replace(tmp, path)
     except BaseException as e:
         try:
             os.unlink(tmp)
@@ -181,9 +187,11 @@ def _cell(value: Any) -> Any:
 
 
 def write_csv_atomic(
-    path: str | os.PathLike, rows: Iterable[Mapping[str, Any]] | Any, columns: Sequence[str]
+    path: str | os.PathLike, rows: Iterable[Mapping[str, Any]] | Any, columns: Sequence[str],
+    exclusive: bool = False,
 ) -> None:
-    """Writes `rows` (dicts or a DataFrame) as CSV with exactly `columns`, in that order.
+    """Writes `rows` (dicts or a DataFrame) as CSV with exactly `columns`, in that order
+    (`exclusive`: never onto an existing file, write_atomic).
 
     A row missing a column is an error (records must be complete); extra keys are ignored.
     """
@@ -197,7 +205,8 @@ def write_csv_atomic(
         if missing:
             raise KeyError(f"{Path(path).name}: row {i} lacks columns {missing}")
         writer.writerow([_cell(row[c]) for c in columns])
-    write_text_atomic(path, buf.getvalue())
+    text = buf.getvalue()
+    write_atomic(path, lambda f: f.write(text.encode("utf-8")), exclusive=exclusive)
 
 
 def read_csv_rows(path: str | os.PathLike) -> list[dict[str, str]]:

@@ -67,7 +67,11 @@ def evaluate_run(
                                        on_episode=lambda row: bar.update(1))
     finally:
         bar.close()
-    records.write_csv_atomic(path, rows, records.EVALUATION_COLUMNS)
+    try:  # never onto a test another run wrote while this one ran (unless --overwrite)
+        records.write_csv_atomic(path, rows, records.EVALUATION_COLUMNS, exclusive=not overwrite)
+    except FileExistsError:
+        raise LaunchError(f"{path}: written by another run while this one ran; kept it "
+                          "(pass --overwrite to replace it)") from None
     return path, rows
 
 

@@ -37,6 +37,19 @@ def test_failed_write_leaves_old_file_and_no_temp(tmp_path):
     assert os.listdir(tmp_path) == ["a.json"]
 
 
+def test_an_exclusive_write_never_replaces_a_file_written_meanwhile(tmp_path):
+    """A post-hoc tool checks for its output before it runs and writes it at the end: a second run
+    that wrote the file in between is kept, and nothing else is left behind."""
+    path = tmp_path / "evaluation_shape_1_100ep.csv"
+    records.write_csv_atomic(path, [{"a": 1}], ["a"], exclusive=True)  # a new file: written
+    assert path.read_text() == "a\n1\n"
+    with pytest.raises(FileExistsError):
+        records.write_csv_atomic(path, [{"a": 2}], ["a"], exclusive=True)
+    assert path.read_text() == "a\n1\n" and os.listdir(tmp_path) == [path.name]
+    records.write_csv_atomic(path, [{"a": 3}], ["a"])  # the default replaces
+    assert path.read_text() == "a\n3\n"
+
+
 def test_write_csv_column_order_bools_floats_and_dataframe(tmp_path):
     rows = [_episode(0), _episode(1)]
     path = tmp_path / "e.csv"
