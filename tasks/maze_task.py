@@ -24,15 +24,13 @@ from dm_control import composer
 from dm_control.composer.observation import observable
 
 from tasks import generate_layout, ik, obstacles, perturbations
+from tasks.choices import IMPLEMENTATIONS, REWARDS, VIOLATION_SIGNALS
 from tasks.control import ImpedanceController, denormalise_action, stiffness_projection
 from tasks.curriculum import ObstacleMass
 from tasks.maze import MazeArena
 from tasks.panda import HOME_QPOS, Panda
 from tasks.peg import ContactWrench, Peg
-from tasks.reward import REWARDS, judge_position, step_reward
-
-VIOLATION_SIGNALS = ("end", "window_mean", "step_max")
-IMPLEMENTATIONS = ("reference", "fast")
+from tasks.reward import judge_position, step_reward
 
 
 class MazeTask(composer.Task):

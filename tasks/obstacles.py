@@ -21,8 +21,8 @@ import numpy as np
 from dm_control import composer, mjcf
 
 from tasks.balls import Ball
+from tasks.choices import OBSTACLES
 
-OBSTACLES = ("ball", "box", "bolts")
 # Box edge relative to the ball diameter: a 4 cm cube jams at a 90-degree turn of the 5 cm channel
 # (the scripted follower stops there); a 3 cm cube passes the chamfer.
 BOX_SCALE = 0.75

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-REWARDS = ("paper", "progress")
+from tasks.choices import REWARDS  # noqa: F401  (re-exported: tasks.follow)
 
 
 def step_reward(cfg, variant: str, layout, position: np.ndarray, progress_gain: float,

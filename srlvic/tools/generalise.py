@@ -26,6 +26,7 @@ from srlvic.run import config_checks
 from srlvic.run.cli import LaunchError, check_writable_dir, require, run_app, run_tool
 from srlvic.run.identity import load_trial_config
 from srlvic.tools.evaluate import load_trial, refuse_existing
+from tasks import choices
 
 CSV, FIGURE = "generalisation.csv", "generalisation.png"
 NAMED_LAYOUTS = ("shape_1", "shape_2", "shape_3", "complex")
@@ -35,7 +36,6 @@ HELD_OUT_SEED = 1_000_000
 PEG_RADII = (0.005, 0.01, 0.015, 0.02)  # flange diameters 1, 2, 3, 4 cm
 BALL_COUNTS = (0, 1, 3)
 BALL_MASSES = (0.75, 1.5, 2.25)  # half, the trained 1.5 kg (D-CAL-6), 1.5x
-OBSTACLES = ("ball", "box", "bolts")
 # Common start seeds of every condition (srlvic.core.trainer.evaluate_policy seed_base).
 SEED_BASE = (2,)
 CONDITION_COLUMNS = ("condition", "factor", "value", "layout", "peg_radius", "obstacle",
@@ -53,7 +53,7 @@ def conditions(generated: int) -> list[tuple[str, Any, dict[str, Any]]]:
     out += [("flange_cm", round(200 * r, 1), {"peg_radius": r}) for r in PEG_RADII]
     out += [("ball_count", n, {"ball_count": n}) for n in BALL_COUNTS]
     out += [("ball_mass", m, {"ball_mass": m}) for m in BALL_MASSES]
-    out += [("obstacle", k, {"obstacle": k}) for k in OBSTACLES]
+    out += [("obstacle", k, {"obstacle": k}) for k in choices.OBSTACLES]
     out += [("obs_noise", on, {"obs_noise.enabled": on}) for on in (False, True)]
     return out
 

@@ -231,3 +231,25 @@ def _can_create(directory: str) -> bool:
     os.close(fd)
     os.unlink(path)
     return True
+
+
+@pytest.mark.parametrize("path, allowed", [
+    ("task.obstacle", "OBSTACLES"), ("task.ball_condim", "CONDIMS"),
+    ("task.floor_condim", "CONDIMS"), ("task.violation_signal", "VIOLATION_SIGNALS"),
+    ("task.reward", "REWARDS"), ("task.friction_cone", "FRICTION_CONES"),
+    ("controller.damping", "DAMPINGS"), ("controller.implementation", "IMPLEMENTATIONS"),
+    ("agent.algorithm", None),
+])
+def test_categorical_rules_take_exactly_the_values_the_code_dispatches_on(path, allowed):
+    """D-ARCH-11: each categorical field's allowed values are the tuple the code uses
+    (tasks.choices; the learners' srlvic.agents.ALGORITHMS): every member passes, nothing else."""
+    from srlvic.agents import ALGORITHMS
+    from tasks import choices
+    values = ALGORITHMS if allowed is None else getattr(choices, allowed)
+    rule = config_checks.RULES[path]
+    assert all(rule(v) is None for v in values)
+    assert rule("no such value") is not None and rule(-1) is not None
+    if path in ("task.reward", "task.violation_signal", "controller.implementation"):
+        # the environment's own guard (for callers without the launcher) uses the same tuple
+        from tasks import maze_task
+        assert getattr(maze_task, allowed) is values

@@ -1,0 +1,19 @@
+"""The allowed values of the task's and the controller's categorical settings, defined once
+(D-ARCH-11).
+
+`srlvic.run.config_checks` validates a whole experiment config against these before a trial
+starts; the modules that dispatch on a value (`tasks.maze_task`, `tasks.obstacles`,
+`tasks.reward`) import them from here, and keep a one-line guard for callers that build the
+environment without the launcher (`tasks.cli`, a notebook). Nothing here imports anything, so
+validation stays as cheap as reading a config.
+"""
+
+from __future__ import annotations
+
+OBSTACLES = ("ball", "box", "bolts")  # task.obstacle (D-GEN-5)
+CONDIMS = (1, 3, 4, 6)  # task.ball_condim, task.floor_condim (MuJoCo's contact dimensions)
+VIOLATION_SIGNALS = ("end", "window_mean", "step_max")  # task.violation_signal (S6)
+REWARDS = ("paper", "progress")  # task.reward (S7)
+FRICTION_CONES = ("pyramidal", "elliptic")  # task.friction_cone
+DAMPINGS = ("literal", "inertia")  # controller.damping (S9)
+IMPLEMENTATIONS = ("reference", "fast")  # controller.implementation (S13: the fast path)
