@@ -17,7 +17,8 @@ def identity_view(config: dict[str, Any]) -> dict[str, Any]:
     """The config as its identity sees it: keys that act only under a condition are left out
     where they cannot act, so adding them left the identity of every other trial as it was
     (offline.family_layouts acts only on the generated family, D-GEN-9; agent.reproducible =
-    False runs as every trial before the key, D-REPRO-1)."""
+    False runs as every trial before the key, D-REPRO-1; agent.gate_relieve_tangential = 2.0
+    bounds nothing, D-SAFE-10)."""
     task, off = config.get("task", {}), config.get("offline", {})
     if "family_layouts" in off and task.get("layout") != "gen:*":
         config = {**config, "offline": {k: v for k, v in off.items() if k != "family_layouts"}}
@@ -28,6 +29,10 @@ def identity_view(config: dict[str, Any]) -> dict[str, Any]:
         agent = config["agent"]
     if agent.get("reproducible") is False:  # D-REPRO-1: as the records made before the key
         config = {**config, "agent": {k: v for k, v in agent.items() if k != "reproducible"}}
+        agent = config["agent"]
+    if agent.get("gate_relieve_tangential") == 2.0:  # D-SAFE-10: no bound, as before the key
+        config = {**config, "agent": {k: v for k, v in agent.items()
+                                      if k != "gate_relieve_tangential"}}
     return config
 
 

@@ -234,6 +234,9 @@ def agent_config() -> ml_collections.ConfigDict:
     # D-SAFE-9: with gate_relieve, the least part of the relieved move along the measured force
     # (normalised; 0 = only the part into the force is taken out, 0.3 = backs off >= 9 mm).
     a.gate_relieve_retreat = 0.0
+    # D-SAFE-10: with gate_relieve, the longest part of the relieved move along the contact
+    # (normalised; 2.0 or more = no bound, as D-SAFE-9; 0.3 = slides at most 9 mm per action).
+    a.gate_relieve_tangential = 2.0
     a.torch_threads = 1
     # D-PERF-1: run every learner update (SAC; Q_risk + recovery) as one torch.compile graph
     # (srlvic/agents/gradient.py) once the learner has made `compile_after` eager updates, so a run

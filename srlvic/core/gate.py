@@ -25,6 +25,9 @@ the wall or away from it passes as it is; one into the wall keeps only its part 
 The recovery policy still chooses; the gate keeps it from pressing. With a retreat r > 0
 (`agent.gate_relieve_retreat`) the relieved move also backs off: its part along the force is at
 least r (normalised units), so a move that only slides along a contact, or holds, leaves it.
+With a tangential bound t (`agent.gate_relieve_tangential`, D-SAFE-10; at TANGENTIAL_OFF or more
+no bound) the relieved move's part along the contact is at most t long, so a move that leaves one
+wall does not cross the narrow channel into the next surface at full stride.
 `RiskGate.last` names what the last call executed: 'task', 'recovery' or 'fallback'.
 
 `PassThroughGate` (Std_RL-VIC, S24) always executes the task action. Given a safety critic it still
@@ -42,6 +45,9 @@ import torch
 from srlvic.agents.recovery import IN_CONTACT_N
 
 FALLBACKS = ("least_risky", "along_force")
+# D-SAFE-10: a tangential bound at or above sqrt(2), the longest move the [-1, 1] box holds, bounds
+# nothing; the default, so the relief is D-SAFE-9's as before.
+TANGENTIAL_OFF = 2.0
 
 
 class GateOptions(NamedTuple):
@@ -54,6 +60,7 @@ class GateOptions(NamedTuple):
     step: float = 0.3
     relieve: bool = False  # D-SAFE-9
     retreat: float = 0.0  # D-SAFE-9: the least part of a relieved move along the force
+    tangential: float = TANGENTIAL_OFF  # D-SAFE-10: the longest part along the contact
     contact_scaled: float = 0.1  # the contact threshold in scaled units: 1 N / force_scale
 
 
@@ -67,6 +74,7 @@ def gate_options(agent_cfg) -> GateOptions:
         step=float(agent_cfg.get("gate_fallback_step", d.step)),
         relieve=bool(agent_cfg.get("gate_relieve", d.relieve)),
         retreat=float(agent_cfg.get("gate_relieve_retreat", d.retreat)),
+        tangential=float(agent_cfg.get("gate_relieve_tangential", d.tangential)),
         contact_scaled=IN_CONTACT_N / float(agent_cfg.force_scale),
     )
 
@@ -103,20 +111,25 @@ def along_force(force_xy: np.ndarray, step: float) -> np.ndarray:
 
 
 def relieve(action: np.ndarray, force_xy: np.ndarray, contact_scaled: float,
-            retreat: float = 0.0) -> np.ndarray:
+            retreat: float = 0.0, tangential: float = TANGENTIAL_OFF) -> np.ndarray:
     """D-SAFE-9: when |force_xy| >= contact_scaled (scaled units), `action` with the part of its
     move along the unit force raised to at least `retreat` (0: the part against the force taken
-    out); else `action` as it is."""
+    out) and (D-SAFE-10) its part across the force shortened to at most `tangential`; else
+    `action` as it is."""
     f = np.asarray(force_xy, dtype=np.float64)
     norm = float(np.hypot(f[0], f[1]))
     if norm < contact_scaled:
         return action
     unit = f / norm
     along = float(action[2] * unit[0] + action[3] * unit[1])
-    if along >= retreat:
+    across = float(action[3] * unit[0] - action[2] * unit[1])  # along the wall: unit turned +90
+    bounded = tangential < TANGENTIAL_OFF and abs(across) > tangential
+    if along >= retreat and not bounded:
         return action
     out = np.array(action, dtype=np.float64)
-    move = out[2:4] + (retreat - along) * unit
+    move = out[2:4] + (max(along, retreat) - along) * unit
+    if bounded:
+        move = move - (across - math.copysign(tangential, across)) * np.array([-unit[1], unit[0]])
     # Scaled, not clipped, back into the box: the move keeps no part into the force (its part
     # along the force shrinks with it when retreat > 0, but stays > 0).
     out[2:4] = move / max(1.0, float(np.max(np.abs(move))))
@@ -154,7 +167,8 @@ class RiskGate:
             a_rec = self._recheck(wrench, a_task, a_rec)
         if self.options.relieve:
             # The scaled wrench's force entries share one scale, so their direction is the force's.
-            a_rec = relieve(a_rec, wrench[:2], self.options.contact_scaled, self.options.retreat)
+            a_rec = relieve(a_rec, wrench[:2], self.options.contact_scaled, self.options.retreat,
+                            self.options.tangential)
         return a_rec, True, risk
 
     def _recheck(self, wrench: np.ndarray, a_task: np.ndarray, a_rec: np.ndarray) -> np.ndarray:

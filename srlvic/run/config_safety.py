@@ -37,6 +37,8 @@ RULES = {
     "agent.gate_recheck": lambda v: None if isinstance(v, bool) else "must be True or False",
     "agent.gate_relieve": lambda v: None if isinstance(v, bool) else "must be True or False",
     "agent.gate_relieve_retreat": _share,
+    "agent.gate_relieve_tangential": lambda v: None if _number(v) and v >= 0
+    else "must be a number >= 0 (normalised; 2.0 or more = no bound)",
     "agent.gate_fallback": _choice("least_risky", "along_force"),
     "agent.gate_candidates": lambda v: None if isinstance(v, int) and not isinstance(v, bool)
     and v >= 2 else "must be an integer >= 2 (the recovery and the task action at least)",

@@ -281,6 +281,7 @@ def _config_flat(config) -> dict[str, Any]:
             "gate_fallback": a.get("gate_fallback", "least_risky"),
             "gate_relieve": bool(a.get("gate_relieve", False)),
             "gate_relieve_retreat": float(a.get("gate_relieve_retreat", 0.0)),
+            "gate_relieve_tangential": float(a.get("gate_relieve_tangential", 2.0)),
             "contact_starts": float(o.get("contact_starts", 0.0)),
             "ball_starts": float(o.get("ball_starts", 0.0)),
             "pretrain_updates": int(o.pretrain_updates)}

@@ -182,6 +182,43 @@ def test_relieve_takes_out_the_move_into_the_force_only():
     assert relieve(away, f, 0.1, retreat=0.3) is away  # already backs off by more
 
 
+def test_the_tangential_bound_shortens_only_the_slide_along_the_contact():
+    """D-SAFE-10: in contact, the relieved move's part across the force is at most the bound (the
+    retreat as before); out of contact, or within the bound, nothing changes; the default bounds
+    nothing, bit for bit."""
+    from srlvic.core.gate import TANGENTIAL_OFF, relieve
+
+    f = np.array([0.0, 0.5])  # the force along +y: the wall runs along x
+    into = np.array([0.3, -0.2, 0.8, -0.6])  # slides 0.8 along the wall, presses 0.6 into it
+    np.testing.assert_allclose(relieve(into, f, 0.1, 0.3, tangential=0.3), [0.3, -0.2, 0.3, 0.3])
+    slide = np.array([0.3, -0.2, -0.9, 0.5])  # backs off enough, slides too far the other way
+    np.testing.assert_allclose(relieve(slide, f, 0.1, 0.3, tangential=0.3),
+                               [0.3, -0.2, -0.3, 0.5])
+    short = np.array([0.3, -0.2, 0.2, 0.5])
+    assert relieve(short, f, 0.1, 0.3, tangential=0.3) is short
+    assert relieve(into, np.array([0.0, 0.05]), 0.1, 0.3, tangential=0.3) is into
+    angled = relieve(np.array([0.0, 0.0, 1.0, 0.0]), np.array([0.3, 0.4]), 0.1, 0.3, 0.3)
+    along, across = angled[2] * 0.6 + angled[3] * 0.8, angled[3] * 0.6 - angled[2] * 0.8
+    assert abs(along - 0.6) < 1e-12 and abs(abs(across) - 0.3) < 1e-12
+    for a in (into, slide, np.array([1.0, 1.0, -1.0, -1.0])):
+        for force in (f, np.array([-0.4, 0.3])):
+            assert np.array_equal(relieve(a, force, 0.1, 0.3),
+                                  relieve(a, force, 0.1, 0.3, TANGENTIAL_OFF))
+
+
+def test_the_tangential_bound_at_its_default_keeps_every_trial_identity():
+    from experiments import srl_vic
+    from srlvic.core import run_record
+    from srlvic.run import identity
+
+    config = srl_vic.get_config("quick")
+    plain = run_record.config_dict(config)
+    assert plain["agent"].pop("gate_relieve_tangential") == 2.0
+    assert identity.config_hash(config) == identity.config_hash(plain)
+    config.agent.gate_relieve_tangential = 0.3
+    assert identity.config_hash(config) != identity.config_hash(plain)
+
+
 def test_gate_relieves_only_what_it_hands_out_instead_of_the_task_action():
     from srlvic.core.gate import GateOptions
 
