@@ -104,12 +104,16 @@ def test_the_constraint_buffer_must_hold_the_offline_data():
     config_checks.validate(sac)
 
 
-def test_a_zero_constraint_capacity_keeps_every_trial_identity():
+@pytest.mark.parametrize("key, default, other", [
+    ("constraint_capacity", 0, 20000),  # D-REL-9: 0 = as before the key
+    ("gate_relieve_tangential", 2.0, 0.3),  # D-SAFE-10: 2.0 bounds nothing
+])
+def test_a_key_at_its_as_before_value_keeps_every_trial_identity(key, default, other):
     config = srl_vic.get_config("quick")
     plain = run_record.config_dict(config)
-    assert plain["agent"].pop("constraint_capacity") == 0
+    assert plain["agent"].pop(key) == default
     assert identity.config_hash(config) == identity.config_hash(plain)
-    config.agent.constraint_capacity = 20000
+    config.agent[key] = other
     assert identity.config_hash(config) != identity.config_hash(plain)
 
 

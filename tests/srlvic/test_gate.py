@@ -206,19 +206,6 @@ def test_the_tangential_bound_shortens_only_the_slide_along_the_contact():
                                   relieve(a, force, 0.1, 0.3, TANGENTIAL_OFF))
 
 
-def test_the_tangential_bound_at_its_default_keeps_every_trial_identity():
-    from experiments import srl_vic
-    from srlvic.core import run_record
-    from srlvic.run import identity
-
-    config = srl_vic.get_config("quick")
-    plain = run_record.config_dict(config)
-    assert plain["agent"].pop("gate_relieve_tangential") == 2.0
-    assert identity.config_hash(config) == identity.config_hash(plain)
-    config.agent.gate_relieve_tangential = 0.3
-    assert identity.config_hash(config) != identity.config_hash(plain)
-
-
 def test_gate_relieves_only_what_it_hands_out_instead_of_the_task_action():
     from srlvic.core.gate import GateOptions
 
