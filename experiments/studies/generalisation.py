@@ -1,4 +1,4 @@
-"""The generalisation study (issue 12, D-GEN-8): SRL-VIC on the `quick` protocol, 3 seeds, in
+"""The generalisation study (D-GEN-8): SRL-VIC on the `quick` protocol, 3 seeds, in
 three cohorts, all with the progress reward (the ladder's variant, D-REWARD):
 
 - `srl_vic-quick`: trained on shape_1 (the `paper` scenario), the policies the matrix starts from;

@@ -5,7 +5,7 @@ same task, budget and levers for both:
 - the progress reward at c_progress = 3000 per metre (three times the default: a push that moves
   the ball row by 6 mm earns 18, where one violation costs 250);
 - the sample-efficiency levers of the safety-layer study (D-LEARN-1..3, D-START-1, D-SAFE-4);
-- 20,000 environment steps (the issue's ceiling) or 500 episodes;
+- 20,000 environment steps (the budget's ceiling) or 500 episodes;
 - a 20-episode deterministic final test.
 
     python -m srlvic.study --study=experiments/studies/paper_rung.py[:smoke] --workdir=DIR

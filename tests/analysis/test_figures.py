@@ -1,4 +1,4 @@
-"""analysis.figures: styles, the learning-curve panels and the trajectory panels (issue 13)."""
+"""analysis.figures: styles, the learning-curve panels and the trajectory panels."""
 
 import matplotlib.pyplot as plt
 import numpy as np

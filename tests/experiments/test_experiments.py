@@ -168,7 +168,7 @@ def test_smoke_variant_runs_end_to_end(stem, workdir, dataset_dir):
 
 @pytest.mark.slow
 def test_report_builds_from_the_smoke_runs(workdir, tmp_path):
-    """Issue 5: `python -m analysis.report` on the real smoke records of every experiment file
+    """`python -m analysis.report` on the real smoke records of every experiment file
     (the end-to-end test above filled `workdir`; run alone, this test makes them first)."""
     missing = [s for s in EXPERIMENTS if not (workdir / f"{s}-smoke" / "seed_0" / "DONE").exists()]
     for stem in missing:

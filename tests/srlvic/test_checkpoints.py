@@ -1,4 +1,4 @@
-"""Checkpoints (issue 11): atomic writes, the last two kept, damaged files named and skipped,
+"""Checkpoints: atomic writes, the last two kept, damaged files named and skipped,
 weights-only loading with no allow-list (D-REL-11). Real TrainState of the smoke config (torch
 only, no environment)."""
 

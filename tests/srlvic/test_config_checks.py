@@ -130,7 +130,7 @@ def test_constant_stiffness_in_range_is_valid():
     config_checks.validate(config)
 
 
-# ------------------------------------------------------------------- issue 11: files and sizes
+# ------------------------------------------------------------------- files and sizes
 @pytest.fixture()
 def layout_file(tmp_path_factory, monkeypatch):
     """Writes <unique>.json into a temporary directory on the layout search path

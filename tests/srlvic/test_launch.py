@@ -174,7 +174,7 @@ def test_interrupted_trial_resumes_to_the_same_records(tmp_path, pool_batch, dat
     assert (trial / "steps.csv").read_text() == (reference / "steps.csv").read_text()
 
 
-# ----------------------------------------------------------------------------- issue 11
+# ----------------------------------------------------------------------------- inputs
 def test_analysis_hashes_config_json_like_the_launcher(tmp_path):
     """analysis.load re-implements config_hash (it may not import srlvic): both must agree."""
     from analysis.load import config_hash as analysis_hash

@@ -1,4 +1,4 @@
-"""The trial lock (issue 11, D-REL-12): a flock, exclusive, names its holder, stale locks are taken
+"""The trial lock (D-REL-12): a flock, exclusive, names its holder, stale locks are taken
 over, and the launcher refuses a trial another live process holds (one line, exit 2, before any
 work). `_write_lock` writes a record of the launchers before D-REL-12 (no flock, no `flock` key)."""
 

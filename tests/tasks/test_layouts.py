@@ -80,7 +80,7 @@ def test_available_and_unknown():
         load_layout("nope", 0.05, 0.01, 0.03)
 
 
-# ----------------------------------------------------------------------------- schema (issue 11)
+# ----------------------------------------------------------------------------- schema
 def _spec(**changes):
     spec = json.loads((LAYOUT_DIR / "shape_1.json").read_text())
     spec.update(changes)
