@@ -84,6 +84,8 @@ def _define_flags() -> None:
     flags.DEFINE_integer("slurm_time_min", 24 * 60, "Slurm time limit per trial, minutes.",
                          lower_bound=1)
     flags.DEFINE_integer("slurm_cpus", 2, "CPUs per Slurm task.", lower_bound=1)
+    flags.DEFINE_integer("slurm_mem_gb", 8, "Memory per Slurm task, GB (a trial's peak: "
+                         "docs/cluster.md).", lower_bound=1)
     flags.DEFINE_boolean("slurm_wait", False,
                          "With --launcher=slurm: wait for the jobs and report each (default: "
                          "submit and exit).")
@@ -219,7 +221,8 @@ def _run_batch(config: ml_collections.ConfigDict, to_run, FLAGS) -> dict[int, An
         folder = os.path.join(FLAGS.workdir, "submitit", config.name)
         return run_submitit(to_run, FLAGS.launcher, folder, FLAGS.slurm_partition,
                             FLAGS.slurm_time_min, FLAGS.slurm_cpus,
-                            wait=FLAGS.launcher == "submitit_local" or FLAGS.slurm_wait)
+                            wait=FLAGS.launcher == "submitit_local" or FLAGS.slurm_wait,
+                            mem_gb=FLAGS.slurm_mem_gb)
     except interrupt.BatchStopped as stop:
         print(f"{'error: ' if stop.cause else ''}{stop_line(stop, to_run)}", file=sys.stderr)
         sys.exit(stop.exit_code)

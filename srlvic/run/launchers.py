@@ -239,6 +239,7 @@ def run_submitit(
     time_min: int,
     cpus: int,
     wait: bool = True,
+    mem_gb: int | None = None,
 ) -> dict[int, dict[str, Any] | BaseException] | None:
     """Slurm (or submitit's local executor) jobs, one per trial; one line per finished trial.
     Results are keyed by the trial's index in `trials`. A stop signal while waiting cancels the
@@ -254,6 +255,8 @@ def run_submitit(
     }
     if launcher == "slurm" and partition:
         params["slurm_partition"] = partition
+    if launcher == "slurm" and mem_gb:
+        params["mem_gb"] = mem_gb
     executor.update_parameters(**params)
     watch = (os.getpid(), process_start(os.getpid())) if cluster == "local" else None
     jobs = {}

@@ -266,7 +266,8 @@ def _run(to_run, FLAGS, study_name: str) -> dict[int, Any] | None:
     folder = os.path.join(FLAGS.workdir, "submitit", study_name)
     return launchers.run_submitit(to_run, FLAGS.launcher, folder, FLAGS.slurm_partition,
                           FLAGS.slurm_time_min, FLAGS.slurm_cpus,
-                          wait=FLAGS.launcher == "submitit_local" or FLAGS.slurm_wait)
+                          wait=FLAGS.launcher == "submitit_local" or FLAGS.slurm_wait,
+                          mem_gb=FLAGS.slurm_mem_gb)
 
 
 def main(argv: Sequence[str]) -> None:
@@ -365,6 +366,8 @@ def _define_flags() -> None:
     flags.DEFINE_integer("slurm_time_min", 24 * 60, "Slurm time limit per trial, minutes.",
                          lower_bound=1)
     flags.DEFINE_integer("slurm_cpus", 2, "CPUs per Slurm task.", lower_bound=1)
+    flags.DEFINE_integer("slurm_mem_gb", 8, "Memory per Slurm task, GB (a trial's peak: "
+                         "docs/cluster.md).", lower_bound=1)
     flags.DEFINE_boolean("slurm_wait", False, "With --launcher=slurm: wait for the jobs.")
     flags.DEFINE_boolean("progress", True, "Show tqdm progress bars.")
     flags.DEFINE_boolean("report", True, "Build DIR/report/ at the end.")

@@ -63,6 +63,7 @@ BAD = [
     ("--workers=-1", "--workers=-1: -1 is not a non-negative integer"),
     ("--slurm_cpus=0", "--slurm_cpus=0: 0 is not a positive integer"),
     ("--slurm_time_min=0", "--slurm_time_min=0"),
+    ("--slurm_mem_gb=0", "--slurm_mem_gb=0: 0 is not a positive integer"),
 ]
 
 
