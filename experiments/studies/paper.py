@@ -2,7 +2,9 @@
 per step, width 256. Meant for a cluster:
 
     python -m srlvic.study --study=experiments/studies/paper.py --workdir=DIR --launcher=slurm \\
-        --slurm_partition=P --slurm_time_min=4320
+        --slurm_partition=P --slurm_time_min=3600 --slurm_cpus=1 --slurm_mem_gb=4
+
+(a trial takes at most about 51 h on one core of the machine it was measured on: docs/cluster.md).
 
 `:smoke` runs the same experiments at smoke scale (one seed) to check a set-up first.
 """
