@@ -59,22 +59,39 @@ def package_versions() -> dict[str, str | None]:
     return versions
 
 
+# `git archive` writes the commit into this file (.gitattributes: export-subst), so a tree
+# unpacked from an archive, without .git, still names its code (dirty: unknown).
+ARCHIVE_COMMIT = os.path.join(REPO, "srlvic", "ARCHIVE_COMMIT")
+
+
+def _archive_commit() -> dict[str, Any] | None:
+    try:
+        with open(ARCHIVE_COMMIT) as f:
+            text = f.read().strip()
+    except OSError:
+        return None
+    if len(text) == 40 and all(c in "0123456789abcdef" for c in text):
+        return {"commit": text, "dirty": None, "source": "git archive"}
+    return None
+
+
 def git_commit() -> dict[str, Any] | None:
-    """The source tree's commit and whether it had uncommitted changes, or None outside git."""
+    """The source tree's commit and whether it had uncommitted changes; for a tree unpacked from
+    `git archive`, the archived commit; else None."""
     root = REPO
     try:
         commit = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10
         )
         if commit.returncode != 0:
-            return None
+            return _archive_commit()
         dirty = subprocess.run(
             ["git", "status", "--porcelain", "--untracked-files=no"],
             cwd=root, capture_output=True, text=True, timeout=10,
         )
         return {"commit": commit.stdout.strip(), "dirty": bool(dirty.stdout.strip())}
     except (OSError, subprocess.SubprocessError):
-        return None
+        return _archive_commit()
 
 
 def run_record(config: ml_collections.ConfigDict) -> dict[str, Any]:

@@ -54,6 +54,29 @@ def test_run_record_round_trips(tmp_path):
     assert identity.config_hash(identity.load_trial_config(str(tmp_path))) == record["config_hash"]
 
 
+
+def test_a_tree_from_git_archive_still_names_its_commit(tmp_path):
+    """Without .git (a `git archive` snapshot), config.json's git commit comes from
+    srlvic/ARCHIVE_COMMIT, which the archive fills in (export-subst); a checkout reads git."""
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True)
+    if head.returncode != 0:
+        pytest.skip("not a git checkout")
+    archive = subprocess.run(["git", "archive", "HEAD", "srlvic", "analysis", "tasks"], cwd=root, capture_output=True,
+                             check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(tmp_path)], input=archive, check=True)
+    if not (tmp_path / "srlvic" / "ARCHIVE_COMMIT").exists():
+        pytest.skip("HEAD predates srlvic/ARCHIVE_COMMIT")
+    code = "from srlvic.core import run_record; print(run_record.git_commit())"
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                         text=True, env={**os.environ, "PYTHONPATH": str(tmp_path),
+                                         "GIT_CEILING_DIRECTORIES": str(tmp_path.parent)})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == str(
+        {"commit": head.stdout.strip(), "dirty": None, "source": "git archive"})
+    from srlvic.core import run_record
+    assert run_record.git_commit()["commit"] == head.stdout.strip()  # the checkout itself
+
 def test_trial_dir_is_name_and_seed():
     config = plan.with_seed(srl_vic.get_config("quick"), 2)
     assert identity.trial_dir("runs", config) == os.path.join("runs", "srl_vic-quick", "seed_2")
