@@ -62,8 +62,8 @@ def test_a_tree_from_git_archive_still_names_its_commit(tmp_path):
     head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True)
     if head.returncode != 0:
         pytest.skip("not a git checkout")
-    archive = subprocess.run(["git", "archive", "HEAD", "srlvic", "analysis", "tasks"], cwd=root, capture_output=True,
-                             check=True).stdout
+    archive = subprocess.run(["git", "archive", "HEAD", "srlvic", "analysis", "tasks"], cwd=root,
+                             capture_output=True, check=True).stdout
     subprocess.run(["tar", "-x", "-C", str(tmp_path)], input=archive, check=True)
     if not (tmp_path / "srlvic" / "ARCHIVE_COMMIT").exists():
         pytest.skip("HEAD predates srlvic/ARCHIVE_COMMIT")
