@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import importlib
 import json
 import os
 import resource
@@ -32,10 +33,10 @@ import tempfile
 
 import pandas as pd
 
-from experiments.base import get_config
+from srlvic.core.train_state import ACT_DIM, OBS_DIM
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-FLOAT32_PER_TRANSITION = 9 + 4 + 1 + 9 + 1  # obs, act, reward or cost, next_obs, mask
+FLOAT32_PER_TRANSITION = 2 * OBS_DIM + ACT_DIM + 2  # obs, next_obs, act, reward or cost, mask
 
 
 def _stamp(line: str) -> float:
@@ -81,12 +82,12 @@ def measure(experiment: str, steps: int, moves: int, pretrain: int, workdir: str
     test_step_s = float(done["time_s"]["final_test"]) / float(test.steps.sum())
     collect_s, pretrain_s = _stage_times(log)
 
-    paper = get_config()
+    paper = importlib.import_module(f"experiments.{experiment}").get_config("paper")
     a, o, p, t = paper.agent, paper.offline, paper.protocol, paper.task
     bound_steps = p.episodes * t.horizon
     test_episodes = p.final_test_episodes + p.final_test_stochastic_episodes
     eval_episodes = p.episodes // p.eval_every * p.eval_episodes
-    buffers = 2 if experiment != "std_rl_vic" else 1
+    buffers = 2 if a.algorithm == "recovery_rl" else 1  # the task and the constraint buffer
     buffer_gb = buffers * bound_steps * FLOAT32_PER_TRANSITION * 4 / 2**30
     hours = {
         "offline_h": (collect_s / max(moves, 1) * o.transitions

@@ -54,7 +54,6 @@ def test_run_record_round_trips(tmp_path):
     assert identity.config_hash(identity.load_trial_config(str(tmp_path))) == record["config_hash"]
 
 
-
 def test_a_tree_from_git_archive_still_names_its_commit(tmp_path):
     """Without .git (a `git archive` snapshot), config.json's git commit comes from
     srlvic/ARCHIVE_COMMIT, which the archive fills in (export-subst); a checkout reads git."""
@@ -76,6 +75,7 @@ def test_a_tree_from_git_archive_still_names_its_commit(tmp_path):
         {"commit": head.stdout.strip(), "dirty": None, "source": "git archive"})
     from srlvic.core import run_record
     assert run_record.git_commit()["commit"] == head.stdout.strip()  # the checkout itself
+
 
 def test_trial_dir_is_name_and_seed():
     config = plan.with_seed(srl_vic.get_config("quick"), 2)
