@@ -18,7 +18,8 @@ def identity_view(config: dict[str, Any]) -> dict[str, Any]:
     where they cannot act, so adding them left the identity of every other trial as it was
     (offline.family_layouts acts only on the generated family, D-GEN-9; agent.reproducible =
     False runs as every trial before the key, D-REPRO-1; agent.gate_relieve_tangential = 2.0
-    bounds nothing, D-SAFE-10)."""
+    bounds nothing, D-SAFE-10; agent.risk_obs = 'wrench' is the paper's critic input,
+    D-SAFE-11)."""
     task, off = config.get("task", {}), config.get("offline", {})
     if "family_layouts" in off and task.get("layout") != "gen:*":
         config = {**config, "offline": {k: v for k, v in off.items() if k != "family_layouts"}}
@@ -33,6 +34,9 @@ def identity_view(config: dict[str, Any]) -> dict[str, Any]:
     if agent.get("gate_relieve_tangential") == 2.0:  # D-SAFE-10: no bound, as before the key
         config = {**config, "agent": {k: v for k, v in agent.items()
                                       if k != "gate_relieve_tangential"}}
+        agent = config["agent"]
+    if agent.get("risk_obs") == "wrench":  # D-SAFE-11: the critic input before the key
+        config = {**config, "agent": {k: v for k, v in agent.items() if k != "risk_obs"}}
     return config
 
 

@@ -152,21 +152,21 @@ class ReferenceSAC:
 class ReferenceQRisk:
     """QRiskWrapper with MF recovery: Q_risk step then recovery step on the same batch."""
 
-    def __init__(self, wrench_dim, act_dim, hidden, lr, gamma_safe, tau_safe, init_std, seed):
+    def __init__(self, risk_dim, act_dim, hidden, lr, gamma_safe, tau_safe, init_std, seed):
         torch.manual_seed(seed)
-        self.wrench_dim, self.gamma_safe, self.tau = wrench_dim, gamma_safe, tau_safe
-        self.safety_critic = QNetwork(wrench_dim, act_dim, hidden, sigmoid=True)
-        self.safety_critic_target = QNetwork(wrench_dim, act_dim, hidden, sigmoid=True)
+        self.risk_dim, self.gamma_safe, self.tau = risk_dim, gamma_safe, tau_safe
+        self.safety_critic = QNetwork(risk_dim, act_dim, hidden, sigmoid=True)
+        self.safety_critic_target = QNetwork(risk_dim, act_dim, hidden, sigmoid=True)
         self.safety_critic_target.load_state_dict(self.safety_critic.state_dict())
         self.safety_critic_optim = torch.optim.Adam(self.safety_critic.parameters(), lr=lr)
-        self.policy = StochasticPolicy(wrench_dim, act_dim, hidden, init_std)
+        self.policy = StochasticPolicy(risk_dim, act_dim, hidden, init_std)
         self.policy_optim = torch.optim.Adam(self.policy.parameters(), lr=lr)
         self.generator = torch.Generator().manual_seed(seed)
 
     def update_parameters(self, batch, policy, policy_generator=None):
-        state_batch = batch["obs"][:, : self.wrench_dim]
+        state_batch = batch["obs"][:, : self.risk_dim]
         next_state_full = batch["next_obs"]
-        next_state_batch = next_state_full[:, : self.wrench_dim]
+        next_state_batch = next_state_full[:, : self.risk_dim]
         action_batch = batch["act"]
         constraint_batch = batch["cost"].unsqueeze(1)
         mask_batch = batch["mask"].unsqueeze(1)

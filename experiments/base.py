@@ -204,6 +204,10 @@ def agent_config() -> ml_collections.ConfigDict:
     a.pos_fraction = 0.3
     a.risk_hidden = 256
     a.risk_lr = 3e-4
+    # D-SAFE-11: what Q_risk and the recovery policy read: 'wrench' (S15, the paper's: the scaled
+    # 6-D wrench) or 'wrench_position' (the whole scaled observation: the wrench and the peg's
+    # position, so the critic can learn where the contacts of a fixed maze are before touching).
+    a.risk_obs = "wrench"
     # S17: recovery policy (state-independent log std, initial std in normalised action units).
     a.recovery_lr = 3e-4
     a.recovery_init_std = 0.1

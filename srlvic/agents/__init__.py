@@ -37,7 +37,7 @@ class Agents(NamedTuple):
                 part.load_state_dict(state[name])
 
 
-def build(agent_cfg, *, obs_dim: int, wrench_dim: int, act_dim: int, seed: int) -> Agents:
+def build(agent_cfg, *, obs_dim: int, risk_dim: int, act_dim: int, seed: int) -> Agents:
     """S23/S24: 'recovery_rl' builds all three parts, 'sac' only the task policy."""
     if agent_cfg.algorithm not in ALGORITHMS:
         raise ValueError(
@@ -67,7 +67,7 @@ def build(agent_cfg, *, obs_dim: int, wrench_dim: int, act_dim: int, seed: int) 
     if agent_cfg.algorithm == "sac":
         return Agents(task_policy, None, None)
     safety_critic = SafetyCritic(
-        wrench_dim=wrench_dim,
+        risk_dim=risk_dim,
         act_dim=act_dim,
         hidden=agent_cfg.risk_hidden,
         lr=agent_cfg.risk_lr,
@@ -77,7 +77,7 @@ def build(agent_cfg, *, obs_dim: int, wrench_dim: int, act_dim: int, seed: int) 
         compile_after=compile_after,
     )
     recovery_policy = RecoveryPolicy(
-        wrench_dim=wrench_dim,
+        risk_dim=risk_dim,
         act_dim=act_dim,
         hidden=agent_cfg.recovery_hidden,
         lr=agent_cfg.recovery_lr,

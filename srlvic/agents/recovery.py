@@ -56,10 +56,10 @@ def into_contact(wrench: Tensor, act: Tensor, contact_scaled: float) -> Tensor:
 
 
 class RecoveryMLP(nn.Module):
-    def __init__(self, wrench_dim: int, act_dim: int, hidden: int, init_std: float):
+    def __init__(self, risk_dim: int, act_dim: int, hidden: int, init_std: float):
         super().__init__()
         self.net = nn.Sequential(
-            linear(wrench_dim, hidden),
+            linear(risk_dim, hidden),
             nn.ReLU(),
             linear(hidden, hidden),
             nn.ReLU(),
@@ -83,7 +83,7 @@ class RecoveryPolicy:
 
     def __init__(
         self,
-        wrench_dim: int,
+        risk_dim: int,
         act_dim: int,
         hidden: int,
         lr: float,
@@ -103,7 +103,7 @@ class RecoveryPolicy:
         self.relief, self.contact_scaled = float(relief), IN_CONTACT_N / float(force_scale)
         with torch.random.fork_rng():
             torch.manual_seed(seed)
-            self.policy = RecoveryMLP(wrench_dim, act_dim, hidden, init_std)
+            self.policy = RecoveryMLP(risk_dim, act_dim, hidden, init_std)
         self.opt = gradient.adam(self.policy.parameters(), lr)
         self.generator = torch.Generator().manual_seed(seed)
 
@@ -138,7 +138,7 @@ class RecoveryPolicy:
     def step(self, batch: dict[str, Tensor], safety_critic, noise: Tensor, opt) -> dict:
         """The recovery step, eager or traced into one graph, for given sampling noise (`opt`:
         `self.opt` or its `gradient.AdamState`)."""
-        wrench = batch["obs"][:, : safety_critic.wrench_dim]
+        wrench = batch["obs"][:, : safety_critic.risk_dim]
         loss, _ = gradient.step(
             opt, lambda net: recovery_loss(net, self, safety_critic, wrench, noise), self.policy)
         return {"recovery_loss": loss, "recovery_std": self.policy.log_std.detach().exp().mean()}

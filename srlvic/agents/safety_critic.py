@@ -1,13 +1,14 @@
 """Safety critic Q_risk(w, a) (S16): expected discounted future constraint violation.
 
-Input: the scaled 6-D wrench w (S15) and the normalised action. Twin MLPs with sigmoid heads; the
-MAX over the twins is the risk everywhere (Bellman target, gate and, by default, the recovery loss:
-agent.recovery_risk_reduce, D-SAFE-2), as Recovery RL does. Target: c + mask * gamma_risk * max_k
-Q'_k(w', a'), a' ~ task policy on the FULL scaled s' (9-D), so batches carry obs/next_obs of the
-task policy and the critic reads their first `wrench_dim` dims. `q_risk_loss` is a pure function of
-the net (at its parameters) and the batch; `SafetyCritic.step` is the one Q_risk step, run eager or,
-with `compile_after` set (D-PERF-1), in one compiled graph with the recovery step
-(`srlvic.agents.update_risk`).
+Input: the scaled 6-D wrench w (S15) and the normalised action (with agent.risk_obs =
+'wrench_position' the whole scaled 9-D observation in place of w, D-SAFE-11: `risk_dim`). Twin
+MLPs with sigmoid heads; the MAX over the twins is the risk everywhere (Bellman target, gate and,
+by default, the recovery loss: agent.recovery_risk_reduce, D-SAFE-2), as Recovery RL does.
+Target: c + mask * gamma_risk * max_k Q'_k(w', a'), a' ~ task policy on the FULL scaled s' (9-D),
+so batches carry obs/next_obs of the task policy and the critic reads their first `risk_dim`
+dims. `q_risk_loss` is a pure function of the net (at its parameters) and the batch;
+`SafetyCritic.step` is the one Q_risk step, run eager or, with `compile_after` set (D-PERF-1), in
+one compiled graph with the recovery step (`srlvic.agents.update_risk`).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ class SafetyCritic:
 
     def __init__(
         self,
-        wrench_dim: int,
+        risk_dim: int,
         act_dim: int,
         hidden: int,
         lr: float,
@@ -39,11 +40,11 @@ class SafetyCritic:
         seed: int,
         compile_after: int | None = None,
     ):
-        self.wrench_dim, self.gamma_risk, self.tau_risk = wrench_dim, gamma_risk, tau_risk
+        self.risk_dim, self.gamma_risk, self.tau_risk = risk_dim, gamma_risk, tau_risk
         with torch.random.fork_rng():
             torch.manual_seed(seed)
-            self.q_risk = TwinQ(wrench_dim, act_dim, hidden, head="sigmoid")
-        self.q_risk_target = TwinQ(wrench_dim, act_dim, hidden, head="sigmoid")
+            self.q_risk = TwinQ(risk_dim, act_dim, hidden, head="sigmoid")
+        self.q_risk_target = TwinQ(risk_dim, act_dim, hidden, head="sigmoid")
         self.q_risk_target.load_state_dict(self.q_risk.state_dict())
         self.q_risk_target.requires_grad_(False)
         self.opt = gradient.adam(self.q_risk.parameters(), lr)
@@ -79,7 +80,7 @@ class SafetyCritic:
         )
         with torch.no_grad():
             target = self._bellman_target(cost, next_obs, mask, next_act)
-        wrench = obs[:, : self.wrench_dim]
+        wrench = obs[:, : self.risk_dim]
         loss, q = gradient.step(opt, lambda q_fn: q_risk_loss(q_fn, wrench, act, target),
                                 self.q_risk)
         polyak_(self._target, self._online, self.tau_risk)
@@ -88,7 +89,7 @@ class SafetyCritic:
     def _bellman_target(self, cost, next_obs, mask, next_act) -> Tensor:
         """c + mask * gamma_risk * max_k Q'_risk_k(w', a'); call without autograd."""
         next_risk = (
-            self.q_risk_target.no_grad(next_obs[:, : self.wrench_dim], next_act).max(0).values
+            self.q_risk_target.no_grad(next_obs[:, : self.risk_dim], next_act).max(0).values
         )
         return cost + mask * self.gamma_risk * next_risk
 

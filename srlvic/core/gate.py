@@ -156,7 +156,7 @@ class RiskGate:
     ) -> tuple[np.ndarray, bool, float]:
         """-> (a_exec clipped to [-1, 1], recovered, risk of a_task)."""
         a_task = np.clip(np.asarray(a_task, dtype=np.float64), -1.0, 1.0)
-        wrench = np.asarray(obs_scaled9)[: self.safety_critic.wrench_dim]
+        wrench = np.asarray(obs_scaled9)[: self.safety_critic.risk_dim]
         risk = _risk(self.safety_critic, wrench, a_task)
         if not risk > self.eps_risk:
             self.last = "task"
@@ -200,7 +200,7 @@ class PassThroughGate:
         a_task = np.clip(np.asarray(a_task, dtype=np.float64), -1.0, 1.0)
         if self.safety_critic is None:
             return a_task, False, math.nan
-        wrench = np.asarray(obs_scaled9)[: self.safety_critic.wrench_dim]
+        wrench = np.asarray(obs_scaled9)[: self.safety_critic.risk_dim]
         return a_task, False, _risk(self.safety_critic, wrench, a_task)
 
 

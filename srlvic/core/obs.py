@@ -2,7 +2,8 @@
 
 obs9 = [Fx, Fy, Fz, Tx, Ty, Tz, Px, Py, Pz] (N, Nm, m) -> divided by
 [force_scale x3, torque_scale x3, position_scale x3]. The safety critic and recovery policy read the
-first six scaled entries (the wrench, S15).
+first six scaled entries (the wrench, S15), or with `agent.risk_obs = 'wrench_position'` all nine
+(D-SAFE-11): `risk_dim`.
 """
 
 from __future__ import annotations
@@ -10,6 +11,14 @@ from __future__ import annotations
 import numpy as np
 
 WRENCH_DIM = 6
+# D-SAFE-11: agent.risk_obs -> how many leading scaled entries Q_risk and the recovery policy read.
+RISK_OBS = {"wrench": WRENCH_DIM, "wrench_position": 9}
+
+
+def risk_dim(agent_cfg) -> int:
+    """The input width of Q_risk and the recovery policy (the leading entries of the scaled
+    observation); configs written before agent.risk_obs existed read the wrench."""
+    return RISK_OBS[agent_cfg.get("risk_obs", "wrench")]
 
 
 class ObsScaler:

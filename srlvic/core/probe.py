@@ -2,10 +2,10 @@
 single random actions, each from a reset to a random start point (one of the layout's offline
 points plus uniform `protocol.probe_noise`), with a random direction, move size and stiffness (the
 scripted move of S21). For each: the trained critic's risk of that action on the start
-observation's wrench (max over the twin heads, as the gate judges it) and what the action then did
-(|F| at the end of the action, violation) -> probe.csv. Part of a finished Recovery RL trial: the
-launcher probes before DONE (D-REL-5); `python -m srlvic.probe` (srlvic.tools.probe) probes a
-finished trial again.
+observation's critic input (the wrench, or with its position, D-SAFE-11; max over the twin heads,
+as the gate judges it) and what the action then did (|F| at the end of the action, violation) ->
+probe.csv. Part of a finished Recovery RL trial: the launcher probes before DONE (D-REL-5);
+`python -m srlvic.probe` (srlvic.tools.probe) probes a finished trial again.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ def probe_rows(
         obs = env.reset(start_xy=start)
         action = random_move(rng)
         with torch.inference_mode():
-            w = torch.as_tensor(ObsScaler.wrench(scaler(obs)), dtype=torch.float32)[None]
+            w = torch.as_tensor(scaler(obs)[: safety_critic.risk_dim], dtype=torch.float32)[None]
             a = torch.as_tensor(action, dtype=torch.float32)[None]
             risk = float(safety_critic.risk(w, a)[0])
         _, _, _, _, info = env.step(action)

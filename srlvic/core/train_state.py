@@ -24,7 +24,7 @@ import torch
 from srlvic.agents import build
 from srlvic.core import checkpoints, records
 from srlvic.core.gate import gate_options, make_gate
-from srlvic.core.obs import WRENCH_DIM
+from srlvic.core.obs import risk_dim
 from srlvic.core.replay import ConstraintBuffer, MixedReplayBuffer, ReplayBuffer
 from srlvic.core.seeds import AGENTS, BATCHES, NUMPY, derived_seed
 
@@ -39,7 +39,7 @@ NUMPY_PARTS = ("task_buffer", "constraint_buffer", "rng", "batch_rng")
 
 def build_agents(agent_cfg, seed: int):
     """The learners of a trial (S16-S19), initialised from the trial seed."""
-    return build(agent_cfg, obs_dim=OBS_DIM, wrench_dim=WRENCH_DIM, act_dim=ACT_DIM,
+    return build(agent_cfg, obs_dim=OBS_DIM, risk_dim=risk_dim(agent_cfg), act_dim=ACT_DIM,
                  seed=derived_seed(seed, AGENTS))
 
 

@@ -1,4 +1,4 @@
-"""The config rules of the safety-layer options (D-SAFE-1..4, 8, 9), part of `config_checks.RULES`.
+"""The config rules of the safety-layer options (D-SAFE-1..4, 8-11), part of `config_checks.RULES`.
 
 Kept in a module of their own so that config_checks stays within the module size limit; like
 config_checks it imports nothing from srlvic. `cross_checks(flat, fail)` relates them to the task
@@ -34,6 +34,7 @@ RULES = {
     "agent.recovery_risk_reduce": _choice("max", "mean", "min"),
     "agent.recovery_relief": lambda v: None if _number(v) and v >= 0
     else "must be a number >= 0 (0 = Recovery RL's loss, no relief term)",
+    "agent.risk_obs": _choice("wrench", "wrench_position"),
     "agent.gate_recheck": lambda v: None if isinstance(v, bool) else "must be True or False",
     "agent.gate_relieve": lambda v: None if isinstance(v, bool) else "must be True or False",
     "agent.gate_relieve_retreat": _share,

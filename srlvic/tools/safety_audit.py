@@ -122,7 +122,7 @@ class Auditor:
 
         snap = snapshot.take(env)
         obs_s = self.scaler(obs)
-        wrench = obs_s[:6]
+        wrench = obs_s[: self.agents.safety_critic.risk_dim]  # the critic's input (D-SAFE-11)
         a_task = np.clip(self.agents.task_policy.act(obs_s, True), -1.0, 1.0)
         a_gate, _, _ = self.gate.select(obs_s, a_task, True)
         a_rec = self.agents.recovery_policy.act(wrench, True)
@@ -252,7 +252,7 @@ def buffer_frame(config, run: Path, critic) -> tuple[pd.DataFrame | None, dict[s
             or int(tb["size"]) != size - off:
         return None, {"buffer_note": "buffers wrapped or do not match episodes.csv"}
     with torch.inference_mode():
-        w = torch.as_tensor(cb["obs"][:, :6], dtype=torch.float32)
+        w = torch.as_tensor(cb["obs"][:, : critic.risk_dim], dtype=torch.float32)
         risk = critic.risk(w, torch.as_tensor(cb["act"], dtype=torch.float32)).numpy()
     cost = cb["cost"] > 0
     figures = {"auc_online": safety.roc_auc(risk[off:], cost[off:]),

@@ -8,7 +8,7 @@ from srlvic.core.gate import PassThroughGate, RiskGate, make_gate
 
 
 class StubCritic:
-    wrench_dim = 6
+    risk_dim = 6
 
     def __init__(self, risk):
         self.value, self.seen = risk, None

@@ -94,8 +94,8 @@ def test_collect_cache_and_pretrain(tmp_path):
 
     config.agent.hidden = config.agent.risk_hidden = 16
     config.agent.recovery_hidden = 16
-    ag = agents_mod.build(config.agent, obs_dim=9, wrench_dim=6, act_dim=4, seed=0)
-    twin = agents_mod.build(config.agent, obs_dim=9, wrench_dim=6, act_dim=4, seed=0)
+    ag = agents_mod.build(config.agent, obs_dim=9, risk_dim=6, act_dim=4, seed=0)
+    twin = agents_mod.build(config.agent, obs_dim=9, risk_dim=6, act_dim=4, seed=0)
     scaler = ObsScaler(config.agent.force_scale, config.agent.torque_scale,
                        config.agent.position_scale)
     buf = ConstraintBuffer(capacity=100, obs_dim=9, act_dim=4, pos_fraction=0.0)

@@ -43,7 +43,7 @@ def _agents(compile, seed=0):
     cfg.learn_alpha = True  # all three SAC optimisers
     cfg.compile = compile
     cfg.compile_after = COMPILE_AFTER
-    return build(cfg, obs_dim=OBS, wrench_dim=W, act_dim=ACT, seed=seed)
+    return build(cfg, obs_dim=OBS, risk_dim=W, act_dim=ACT, seed=seed)
 
 
 def _train(agents, batches):

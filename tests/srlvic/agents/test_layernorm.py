@@ -76,7 +76,7 @@ def _sac(compile):
     cfg.learn_alpha = True
     cfg.critic_layernorm = cfg.actor_layernorm = True
     cfg.compile, cfg.compile_after = compile, 1
-    return build(cfg, obs_dim=OBS, wrench_dim=6, act_dim=ACT, seed=0).task_policy
+    return build(cfg, obs_dim=OBS, risk_dim=6, act_dim=ACT, seed=0).task_policy
 
 
 @pytest.mark.slow

@@ -79,12 +79,12 @@ def test_build_passes_the_options_and_old_configs_keep_recovery_rl():
     cfg.hidden = cfg.risk_hidden = cfg.recovery_hidden = 8
     assert (cfg.recovery_loss_action, cfg.recovery_risk_reduce) == ("raw", "max")
     cfg.recovery_loss_action, cfg.recovery_risk_reduce = "executed", "mean"
-    rec = build(cfg, obs_dim=9, wrench_dim=6, act_dim=4, seed=0).recovery_policy
+    rec = build(cfg, obs_dim=9, risk_dim=6, act_dim=4, seed=0).recovery_policy
     assert (rec.loss_action, rec.risk_reduce) == ("executed", "mean")
     old = agent_config()  # a config.json written before the keys existed
     old.hidden = old.risk_hidden = old.recovery_hidden = 8
     del old["recovery_loss_action"], old["recovery_risk_reduce"]
-    rec = build(old, obs_dim=9, wrench_dim=6, act_dim=4, seed=0).recovery_policy
+    rec = build(old, obs_dim=9, risk_dim=6, act_dim=4, seed=0).recovery_policy
     assert (rec.loss_action, rec.risk_reduce) == ("raw", "max")
     with pytest.raises(ValueError, match="loss_action"):
         RecoveryPolicy(W, ACT, 8, 1e-3, 0.1, 0, loss_action="clipped")
@@ -103,7 +103,7 @@ def test_compiled_update_matches_eager_with_the_options():
         cfg.recovery_loss_action, cfg.recovery_risk_reduce = "executed", "mean"
         cfg.recovery_relief = 0.5  # D-SAFE-8's term in the graph too
         cfg.compile, cfg.compile_after = compile, 1
-        return build(cfg, obs_dim=9, wrench_dim=6, act_dim=4, seed=0)
+        return build(cfg, obs_dim=9, risk_dim=6, act_dim=4, seed=0)
 
     g = torch.Generator().manual_seed(7)
     batches = [{"obs": torch.randn(32, 9, generator=g),

@@ -85,7 +85,7 @@ def test_build_passes_the_weight_and_old_configs_have_none():
     cfg.hidden = cfg.risk_hidden = cfg.recovery_hidden = 8
     assert cfg.recovery_relief == 0.0
     cfg.recovery_relief = 0.2
-    rec = build(cfg, obs_dim=9, wrench_dim=6, act_dim=4, seed=0).recovery_policy
+    rec = build(cfg, obs_dim=9, risk_dim=6, act_dim=4, seed=0).recovery_policy
     assert rec.relief == 0.2 and rec.contact_scaled == pytest.approx(IN_CONTACT_N / cfg.force_scale)
     del cfg["recovery_relief"]  # a config.json written before the key existed
-    assert build(cfg, obs_dim=9, wrench_dim=6, act_dim=4, seed=0).recovery_policy.relief == 0.0
+    assert build(cfg, obs_dim=9, risk_dim=6, act_dim=4, seed=0).recovery_policy.relief == 0.0

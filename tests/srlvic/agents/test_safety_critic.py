@@ -106,20 +106,20 @@ def test_recovery_act_is_clipped_and_deterministic_is_mean():
 def test_build_and_combined_update_round_trip():
     cfg = agent_config()
     cfg.hidden = cfg.risk_hidden = cfg.recovery_hidden = 8
-    agents = build(cfg, obs_dim=9, wrench_dim=6, act_dim=4, seed=0)
+    agents = build(cfg, obs_dim=9, risk_dim=6, act_dim=4, seed=0)
     assert all(part is not None for part in agents)
     info = update_risk(agents.safety_critic, agents.recovery_policy, agents.task_policy, _batch())
     assert {"q_risk_loss", "recovery_loss"} <= set(info)
     state = copy.deepcopy(agents.state_dict())
-    other = build(cfg, obs_dim=9, wrench_dim=6, act_dim=4, seed=5)
+    other = build(cfg, obs_dim=9, risk_dim=6, act_dim=4, seed=5)
     other.load_state_dict(state)
     i1 = update_risk(agents.safety_critic, agents.recovery_policy, agents.task_policy, _batch())
     i2 = update_risk(other.safety_critic, other.recovery_policy, other.task_policy, _batch())
     for k in i1:
         torch.testing.assert_close(i1[k], i2[k], rtol=0, atol=0)
     cfg.algorithm = "sac"
-    sac_only = build(cfg, obs_dim=9, wrench_dim=6, act_dim=4, seed=0)
+    sac_only = build(cfg, obs_dim=9, risk_dim=6, act_dim=4, seed=0)
     assert sac_only.safety_critic is None and sac_only.recovery_policy is None
     cfg.algorithm = "ppo"
     with pytest.raises(ValueError, match="algorithm"):
-        build(cfg, obs_dim=9, wrench_dim=6, act_dim=4, seed=0)
+        build(cfg, obs_dim=9, risk_dim=6, act_dim=4, seed=0)
