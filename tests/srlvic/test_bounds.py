@@ -107,6 +107,7 @@ def test_the_constraint_buffer_must_hold_the_offline_data():
 @pytest.mark.parametrize("key, default, other", [
     ("constraint_capacity", 0, 20000),  # D-REL-9: 0 = as before the key
     ("gate_relieve_tangential", 2.0, 0.3),  # D-SAFE-10: 2.0 bounds nothing
+    ("risk_obs", "wrench", "wrench_position"),  # D-SAFE-11: the paper's critic input
 ])
 def test_a_key_at_its_as_before_value_keeps_every_trial_identity(key, default, other):
     config = srl_vic.get_config("quick")

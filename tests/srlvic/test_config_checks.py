@@ -44,6 +44,7 @@ BAD = [
     ("--config.task.action_period=0.0015", "task.action_period"),
     ("--config.agent.pos_fraction=1", "agent.pos_fraction"),
     ("--config.agent.algorithm=ppo", "agent.algorithm"),
+    ("--config.agent.risk_obs=position", "agent.risk_obs"),
     ("--config.controller.implementation=slow", "controller.implementation"),
     ("--config.task.maze_origin=(1,2)", "task.maze_origin"),
     ("--config.name=../escape", "name"),
