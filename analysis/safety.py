@@ -13,7 +13,8 @@ Definitions (shared by the audit tool and the report):
 - A **trap** is a run of consecutive recovery actions in one episode (TRAP_RUN or more: a trap
   counted in `traps`).
 - A violation is **caused by recovery** when the violating action (the last step of a violating
-  episode) was a recovery action.
+  episode) was a recovery action; it comes **from free space** when |F| before that action was
+  below IN_CONTACT_N (an impact no wrench-only critic can foresee, D-SAFE-11).
 
 Per-step frames (`steps_frame`) have the columns episode, step, f_before, f_after, fx_before,
 fy_before, dpx, dpy (the executed move; only its direction is used), recovery, violation.
@@ -154,6 +155,8 @@ def record_figures(frame: pd.DataFrame) -> dict[str, Any]:
         "violations": len(violating),
         "violations_by_recovery": int(violating["recovery"].sum()),
         "violations_by_recovery_share": share(violating["recovery"]),
+        "violations_from_free_space": int((violating["f_before"] < IN_CONTACT_N).sum()),
+        "violations_from_free_space_share": share(violating["f_before"] < IN_CONTACT_N),
     }
 
 

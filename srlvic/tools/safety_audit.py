@@ -277,6 +277,7 @@ def _config_flat(config) -> dict[str, Any]:
             "recovery_loss_action": a.get("recovery_loss_action", "raw"),
             "recovery_risk_reduce": a.get("recovery_risk_reduce", "max"),
             "recovery_relief": float(a.get("recovery_relief", 0.0)),
+            "risk_obs": a.get("risk_obs", "wrench"),
             "gate_recheck": bool(a.get("gate_recheck", False)),
             "gate_fallback": a.get("gate_fallback", "least_risky"),
             "gate_relieve": bool(a.get("gate_relieve", False)),

@@ -67,6 +67,9 @@ def test_record_figures_follow_the_definitions():
     assert fig["episodes_with_trap"] == 1 and fig["recovery_steps"] == 22
     assert fig["violations"] == 2 and fig["violations_by_recovery"] == 1
     assert fig["violations_by_recovery_share"] == 0.5
+    # episode 1 violates from 5 N, episode 2 from free space (0 N before its last action)
+    assert fig["violations_from_free_space"] == 1
+    assert fig["violations_from_free_space_share"] == 0.5
     assert safety.run_lengths(frame) == [21, 1]
 
 
