@@ -16,8 +16,4 @@ TANGENTIAL = {"agent.gate_relieve_tangential": 0.3}
 
 
 def get_study(variant: str | None = None) -> dict:
-    study = quick.get_study(variant)
-    study["name"] = study["name"].replace("quick", "relief_tangential", 1)
-    study["experiments"] = (
-        {"experiment": "srl_vic", "suffix": "tangential", "overrides": TANGENTIAL},)
-    return study
+    return quick.srl_vic_beside(variant, "relief_tangential", "tangential", TANGENTIAL)

@@ -17,8 +17,4 @@ POSITION = {"agent.risk_obs": "wrench_position"}
 
 
 def get_study(variant: str | None = None) -> dict:
-    study = quick.get_study(variant)
-    study["name"] = study["name"].replace("quick", "risk_position", 1)
-    study["experiments"] = (
-        {"experiment": "srl_vic", "suffix": "position", "overrides": POSITION},)
-    return study
+    return quick.srl_vic_beside(variant, "risk_position", "position", POSITION)
