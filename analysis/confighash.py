@@ -13,31 +13,39 @@ import json
 from typing import Any
 
 
+# Agent keys at the value every trial ran before the key existed: left out of the identity there.
+AS_BEFORE = {
+    "constraint_capacity": 0,  # 0 = agent.replay_capacity, as before the key (D-REL-9)
+    "reproducible": False,  # D-REPRO-1
+    "gate_relieve_tangential": 2.0,  # D-SAFE-10: no bound
+    "risk_obs": "wrench",  # D-SAFE-11: the paper's critic input
+    "critic": "target",  # D-LEARN-12: SAC's critic, its actor every step, Adam's beta1
+    "policy_delay": 1,
+    "adam_beta1": 0.9,
+}
+
+
 def identity_view(config: dict[str, Any]) -> dict[str, Any]:
     """The config as its identity sees it: keys that act only under a condition are left out
     where they cannot act, so adding them left the identity of every other trial as it was
-    (offline.family_layouts acts only on the generated family, D-GEN-9; agent.reproducible =
-    False runs as every trial before the key, D-REPRO-1; agent.gate_relieve_tangential = 2.0
-    bounds nothing, D-SAFE-10; agent.risk_obs = 'wrench' is the paper's critic input,
-    D-SAFE-11)."""
+    (offline.family_layouts acts only on the generated family, D-GEN-9; the agent keys of
+    AS_BEFORE at the value that runs as every trial before the key)."""
     task, off = config.get("task", {}), config.get("offline", {})
     if "family_layouts" in off and task.get("layout") != "gen:*":
         config = {**config, "offline": {k: v for k, v in off.items() if k != "family_layouts"}}
     agent = config.get("agent", {})
-    if agent.get("constraint_capacity", None) == 0:  # 0 = as before the key existed (D-REL-9)
-        config = {**config, "agent": {k: v for k, v in agent.items()
-                                      if k != "constraint_capacity"}}
-        agent = config["agent"]
-    if agent.get("reproducible") is False:  # D-REPRO-1: as the records made before the key
-        config = {**config, "agent": {k: v for k, v in agent.items() if k != "reproducible"}}
-        agent = config["agent"]
-    if agent.get("gate_relieve_tangential") == 2.0:  # D-SAFE-10: no bound, as before the key
-        config = {**config, "agent": {k: v for k, v in agent.items()
-                                      if k != "gate_relieve_tangential"}}
-        agent = config["agent"]
-    if agent.get("risk_obs") == "wrench":  # D-SAFE-11: the critic input before the key
-        config = {**config, "agent": {k: v for k, v in agent.items() if k != "risk_obs"}}
+    dropped = {k for k, v in AS_BEFORE.items() if k in agent and _same(agent[k], v)}
+    if dropped:
+        config = {**config, "agent": {k: v for k, v in agent.items() if k not in dropped}}
     return config
+
+
+def _same(value: Any, before: Any) -> bool:
+    """value == before, of its kind: a float key also at an equal int, the others at their type
+    only (True is not 1)."""
+    if isinstance(before, float):
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and value == before
+    return type(value) is type(before) and value == before
 
 
 def canonical_sha256(data: Any) -> str:

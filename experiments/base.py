@@ -255,6 +255,14 @@ def agent_config() -> ml_collections.ConfigDict:
     # D-LEARN-2: LayerNorm after each hidden layer of the task critic (TwinQ) / of the actor.
     a.critic_layernorm = False
     a.actor_layernorm = False
+    # D-LEARN-12: the task critic: 'target' (SAC's twin critics with a Polyak target, the paper's)
+    # or 'crossq' (CrossQ: BatchNorm in the twins, no target network, (s, a) and (s', a') in one
+    # forward pass; runs eager, without critic_layernorm). With it the actor and the temperature
+    # step every policy_delay critic steps (CrossQ: 3), and SAC's Adam takes beta1 adam_beta1
+    # (CrossQ: 0.5); the safety learners keep 0.9.
+    a.critic = "target"
+    a.policy_delay = 1
+    a.adam_beta1 = 0.9
     # D-LEARN-8: power-law exponent of the task policy's exploration noise along a training
     # episode (srlvic/agents/noise.py): 0 = white (SAC, the paper), 1 = pink, 2 = red. Each
     # step's noise stays N(0, 1); only its correlation over time changes.

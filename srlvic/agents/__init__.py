@@ -63,6 +63,10 @@ def build(agent_cfg, *, obs_dim: int, risk_dim: int, act_dim: int, seed: int) ->
         actor_layernorm=bool(agent_cfg.get("actor_layernorm", False)),
         # D-LEARN-9: the temperature's entropy target per action dimension (SAC: -1).
         target_entropy=float(agent_cfg.get("target_entropy_per_dim", -1.0)) * act_dim,
+        # D-LEARN-12; configs written before these keys existed ran SAC's critic.
+        critic=agent_cfg.get("critic", "target"),
+        policy_delay=int(agent_cfg.get("policy_delay", 1)),
+        adam_beta1=float(agent_cfg.get("adam_beta1", 0.9)),
     )
     if agent_cfg.algorithm == "sac":
         return Agents(task_policy, None, None)

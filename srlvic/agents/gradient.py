@@ -50,12 +50,14 @@ class AdamState(NamedTuple):
 Optimiser = torch.optim.Adam | AdamState  # eager | inside the compiled graph
 
 
-def adam(params, lr: float) -> torch.optim.Adam:
-    """Every learner's optimiser: Adam, with torch's fused CPU kernel where the build has it."""
+def adam(params, lr: float, beta1: float = 0.9) -> torch.optim.Adam:
+    """Every learner's optimiser: Adam (beta2 0.999), with torch's fused CPU kernel where the build
+    has it."""
+    betas = (beta1, 0.999)
     try:
-        return torch.optim.Adam(params, lr=lr, fused=True)
+        return torch.optim.Adam(params, lr=lr, betas=betas, fused=True)
     except (RuntimeError, TypeError):  # a torch build without the fused CPU kernel
-        return torch.optim.Adam(params, lr=lr)
+        return torch.optim.Adam(params, lr=lr, betas=betas)
 
 
 def step(opt: Optimiser, loss_fn: Callable, net: nn.Module | Tensor) -> tuple[Tensor, Any]:

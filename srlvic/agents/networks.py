@@ -6,6 +6,9 @@
 - `GaussianActor`: the SAC tanh-Gaussian actor (S19).
 - `layernorm=True` (agent.critic_layernorm / agent.actor_layernorm, D-LEARN-2): a LayerNorm after
   each hidden Linear, before its ReLU (as RLPD's critics); False builds exactly the paper's nets.
+- `batchnorm=True` (TwinQ only, agent.critic = 'crossq', D-LEARN-12): a BatchNorm on the input and
+  after each hidden Linear, as CrossQ's critic. `forward` uses the batch's statistics (and moves the
+  running ones) while the module trains; `no_grad` and `frozen` always use the running statistics.
 - `polyak_`: target update theta' <- theta' + tau (theta - theta'), in place.
 
 Every Linear is xavier-uniform initialised with zero bias, as Recovery RL / pranz24 SAC do.
@@ -39,42 +42,69 @@ def polyak_(target: list[Tensor], online: list[Tensor], tau: float) -> None:
             t.lerp_(o, tau)
 
 
-def hidden_layers(in_dim: int, hidden: int, layernorm: bool) -> list[nn.Module]:
-    """Linear-(LayerNorm)-ReLU-Linear-(LayerNorm)-ReLU: the two hidden layers of every net."""
+# D-LEARN-12: CrossQ's batch normalisation (torch's momentum convention: the running statistics move
+# 1 % of the way to each batch's; CrossQ's flax momentum 0.99 is the same), and its epsilon.
+BN_MOMENTUM = 0.01
+BN_EPS = 1e-3
+
+
+def batch_norm(dim: int) -> nn.BatchNorm1d:
+    return nn.BatchNorm1d(dim, eps=BN_EPS, momentum=BN_MOMENTUM)
+
+
+def hidden_layers(in_dim: int, hidden: int, layernorm: bool,
+                  batchnorm: bool = False) -> list[nn.Module]:
+    """Linear-(norm)-ReLU-Linear-(norm)-ReLU: the two hidden layers of every net; the norm is a
+    LayerNorm (`layernorm`), a BatchNorm (`batchnorm`) or none."""
     layers: list[nn.Module] = []
     for d in (in_dim, hidden):
-        layers += [linear(d, hidden), *([nn.LayerNorm(hidden)] if layernorm else []), nn.ReLU()]
+        norm = [nn.LayerNorm(hidden)] if layernorm else [batch_norm(hidden)] if batchnorm else []
+        layers += [linear(d, hidden), *norm, nn.ReLU()]
     return layers
 
 
-def _norm(h: Tensor, norm: nn.LayerNorm | None, detach: bool = False) -> Tensor:
+Norm = nn.LayerNorm | nn.BatchNorm1d
+
+
+def _norm(h: Tensor, norm: Norm | None, detach: bool = False) -> Tensor:
+    """The norm at h, as in evaluation: a BatchNorm at its running statistics (never moved)."""
     if norm is None:
         return h
     w, b = (norm.weight.detach(), norm.bias.detach()) if detach else (norm.weight, norm.bias)
+    if isinstance(norm, nn.BatchNorm1d):
+        return nn.functional.batch_norm(h, norm.running_mean, norm.running_var, w, b,
+                                        training=False, eps=norm.eps)
     return nn.functional.layer_norm(h, norm.normalized_shape, w, b, norm.eps)
 
 
 class TwinQ(nn.Module):
     """Q1, Q2 (input, action) -> (2, B): two independent Linear-ReLU-Linear-ReLU-Linear MLPs
-    (with `layernorm`, a LayerNorm before each ReLU, D-LEARN-2).
+    (with `layernorm`, a LayerNorm before each ReLU, D-LEARN-2; with `batchnorm`, a BatchNorm on
+    the input and before each ReLU, D-LEARN-12).
 
     head: 'linear' (reward critic) or 'sigmoid' (Q_risk, S16: outputs in (0, 1)).
     """
 
     def __init__(self, in_dim: int, act_dim: int, hidden: int, head: str,
-                 layernorm: bool = False):
+                 layernorm: bool = False, batchnorm: bool = False):
         super().__init__()
         if head not in ("linear", "sigmoid"):
             raise ValueError(f"head must be 'linear' or 'sigmoid', got {head!r}")
+        if layernorm and batchnorm:
+            raise ValueError("a TwinQ takes one norm: layernorm or batchnorm, not both")
         self.head = head
         self.twins = nn.ModuleList(
-            nn.Sequential(*hidden_layers(in_dim + act_dim, hidden, layernorm), linear(hidden, 1))
+            nn.Sequential(*([batch_norm(in_dim + act_dim)] if batchnorm else []),
+                          *hidden_layers(in_dim + act_dim, hidden, layernorm, batchnorm),
+                          linear(hidden, 1))
             for _ in range(2)
         )
-        # Per twin: its three Linears and its two LayerNorms (None, None without).
+        # Per twin: its three Linears, its input norm (None without) and its two hidden norms
+        # (None, None without).
         self._linears = [tuple(m for m in t if isinstance(m, nn.Linear)) for t in self.twins]
-        self._norms = [tuple(m for m in t if isinstance(m, nn.LayerNorm)) or (None, None)
-                       for t in self.twins]
+        norms = [tuple(m for m in t if isinstance(m, Norm)) for t in self.twins]
+        self._in_norms = [n[0] if batchnorm else None for n in norms]
+        self._norms = [(n[1:] if batchnorm else n) or (None, None) for n in norms]
 
     def _layers(self, k: int) -> tuple[nn.Linear, nn.Linear, nn.Linear]:
         return self._linears[k]
@@ -94,7 +124,8 @@ class TwinQ(nn.Module):
         h1, h2, q = [], [], []
         for k in range(2):
             (l1, l2, l3), (n1, n2) = self._layers(k), self._norms[k]
-            h1.append(_norm(torch.addmm(l1.bias, xu, l1.weight.T), n1).relu_())
+            xu_k = _norm(xu, self._in_norms[k])
+            h1.append(_norm(torch.addmm(l1.bias, xu_k, l1.weight.T), n1).relu_())
             h2.append(_norm(torch.addmm(l2.bias, h1[k], l2.weight.T), n2).relu_())
             q.append(torch.addmm(l3.bias, h2[k], l3.weight.T).squeeze(-1))
         return h1, h2, self._out(torch.stack(q))
@@ -109,7 +140,8 @@ class TwinQ(nn.Module):
         q = []
         for k in range(2):
             (l1, l2, l3), (n1, n2) = self._layers(k), self._norms[k]
-            h = nn.functional.linear(xu, l1.weight.detach(), l1.bias.detach())
+            h = _norm(xu, self._in_norms[k], detach=True)
+            h = nn.functional.linear(h, l1.weight.detach(), l1.bias.detach())
             h = torch.relu(_norm(h, n1, detach=True))
             h = nn.functional.linear(h, l2.weight.detach(), l2.bias.detach())
             h = torch.relu(_norm(h, n2, detach=True))

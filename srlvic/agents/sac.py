@@ -6,6 +6,10 @@ frozen critic (no critic gradients built), no `.item()` in the update. The three
 functions of the networks (at their parameters), the batch and the sampling noise; `SAC._update` is
 the one update, run eager or, with `compile_after` set (`agent.compile`, D-PERF-1), as one compiled
 graph (`agents/gradient.py`).
+
+`critic='crossq'` (D-LEARN-12) is CrossQ's critic instead: BatchNorm in the twins, no target
+network, and one forward pass of (s, a) and (s', a') together, so the batch statistics are those of
+both; the actor loss reads the critic at its running statistics. It runs eager.
 """
 
 from __future__ import annotations
@@ -24,6 +28,22 @@ def critic_loss(critic, obs, act, y) -> tuple[Tensor, Tensor]:
     return (q - y).pow(2).mean(1).sum(), q
 
 
+def soft_target(rew, mask, gamma: float, next_q, alpha, next_log_prob) -> Tensor:
+    """The soft Bellman target y = r + mask * gamma * (next_q - alpha log pi(a'|s'))."""
+    return rew + mask * gamma * (next_q - alpha * next_log_prob)
+
+
+def crossq_critic_loss(critic, obs, act, next_obs, next_act, y_of) -> tuple[Tensor, Tensor]:
+    """CrossQ: MSE(Q_k(s, a), y) summed over the twins, with Q(s, a) and Q(s', a') from one
+    forward pass of the joint batch (the BatchNorms see both); y = y_of(min_k Q_k(s', a')), the
+    next values held constant. aux Q (2, B)."""
+    n = obs.shape[0]
+    q_all = critic(torch.cat([obs, next_obs]), torch.cat([act, next_act]))
+    q, next_q = q_all[:, :n], q_all[:, n:].detach()
+    y = y_of(next_q.min(0).values)
+    return (q - y).pow(2).mean(1).sum(), q
+
+
 def actor_loss(actor, critic: TwinQ, obs, noise, alpha) -> tuple[Tensor, Tensor]:
     """mean(alpha log pi(a~|s) - min_k Q_k(s, a~)), a~ = tanh(mean + std * noise), through the
     critic frozen (detached weights: no critic gradients); aux log pi(a~|s)."""
@@ -35,6 +55,9 @@ def actor_loss(actor, critic: TwinQ, obs, noise, alpha) -> tuple[Tensor, Tensor]
 def alpha_loss(log_alpha, log_prob: Tensor, target_entropy: float) -> tuple[Tensor, tuple]:
     """Temperature: -mean(log_alpha * (log pi + target_entropy)), log pi held constant; no aux."""
     return -(log_alpha * (log_prob.detach() + target_entropy)).mean(), ()
+
+
+CRITICS = ("target", "crossq")  # D-LEARN-12: SAC's twin critics with a Polyak target, CrossQ's
 
 
 class SAC:
@@ -56,26 +79,40 @@ class SAC:
         critic_layernorm: bool = False,
         actor_layernorm: bool = False,
         target_entropy: float | None = None,
+        critic: str = "target",
+        policy_delay: int = 1,
+        adam_beta1: float = 0.9,
     ):
+        if critic not in CRITICS:
+            raise ValueError(f"critic must be one of {CRITICS}, got {critic!r}")
         self.gamma, self.tau, self.learn_alpha = gamma, tau, learn_alpha
+        # D-LEARN-12: CrossQ's critic (no target network) and the actor's step every
+        # `policy_delay` critic steps (1 = SAC's every step), counted by `self.updates`.
+        self.crossq, self.policy_delay, self.updates = critic == "crossq", int(policy_delay), 0
         # The learned temperature's target: -act_dim (SAC's heuristic) unless given (D-LEARN-9).
         self.target_entropy = -float(act_dim) if target_entropy is None else float(target_entropy)
         with torch.random.fork_rng():
             torch.manual_seed(seed)
             self.actor = GaussianActor(obs_dim, act_dim, hidden, layernorm=actor_layernorm)
-            self.critic = TwinQ(obs_dim, act_dim, hidden, "linear", layernorm=critic_layernorm)
-        self.critic_target = TwinQ(obs_dim, act_dim, hidden, "linear", layernorm=critic_layernorm)
-        self.critic_target.load_state_dict(self.critic.state_dict())
-        self.critic_target.requires_grad_(False)
+            self.critic = TwinQ(obs_dim, act_dim, hidden, "linear", layernorm=critic_layernorm,
+                                batchnorm=self.crossq)
+        self.critic_target = None
+        if not self.crossq:
+            self.critic_target = TwinQ(obs_dim, act_dim, hidden, "linear",
+                                       layernorm=critic_layernorm)
+            self.critic_target.load_state_dict(self.critic.state_dict())
+            self.critic_target.requires_grad_(False)
         # log_alpha is a parameter even when fixed, so the state has one shape in both modes.
         self.log_alpha = torch.tensor(float(np.log(alpha)), requires_grad=learn_alpha)
-        self.actor_opt = gradient.adam(self.actor.parameters(), lr)
-        self.critic_opt = gradient.adam(self.critic.parameters(), lr)
-        self.alpha_opt = gradient.adam([self.log_alpha], lr) if learn_alpha else None
+        self.actor_opt = gradient.adam(self.actor.parameters(), lr, adam_beta1)
+        self.critic_opt = gradient.adam(self.critic.parameters(), lr, adam_beta1)
+        self.alpha_opt = gradient.adam([self.log_alpha], lr, adam_beta1) if learn_alpha else None
         self._online = list(self.critic.parameters())
-        self._target = list(self.critic_target.parameters())
+        self._target = [] if self.crossq else list(self.critic_target.parameters())
         self.generator = torch.Generator().manual_seed(seed)
-        self.compile_after = compile_after  # D-PERF-1: None = eager only
+        # D-PERF-1: None = eager only; CrossQ's BatchNorm statistics move inside the update, which
+        # the functional graph does not carry, so it runs eager.
+        self.compile_after = None if self.crossq else compile_after
 
     @property
     def alpha(self) -> Tensor:
@@ -112,59 +149,69 @@ class SAC:
         if gradient.use_compiled(self.compile_after, self.critic_opt):
             opts = tuple(gradient.adam_state(o) for o in opts)
             update = gradient.compiled_function(SAC._update)
-        return update(self, batch, *noise, opts)
+        # Counted outside the graph (a constant argument: one graph per value, two at most).
+        self.updates += 1
+        return update(self, batch, *noise, opts, self.updates % self.policy_delay == 0)
 
-    def _update(self, batch, noise_next: Tensor, noise_pi: Tensor, opts: tuple) -> dict:
-        """The update, eager or traced into one graph: the critic step, then the actor and
-        temperature steps through the updated critic, then Polyak. opts: the optimisers of critic,
-        actor and temperature (`gradient.Optimiser`)."""
+    def _update(self, batch, noise_next: Tensor, noise_pi: Tensor, opts: tuple,
+                actor_step: bool = True) -> dict:
+        """The update, eager or traced into one graph: the critic step, then (`actor_step`) the
+        actor and temperature steps through the updated critic, then Polyak. opts: the optimisers
+        of critic, actor and temperature (`gradient.Optimiser`)."""
         obs, act, rew, next_obs, mask = (
             batch[k] for k in ("obs", "act", "rew", "next_obs", "mask")
         )
         alpha = self.alpha
         with torch.no_grad():
             next_act, next_log_prob = squashed_sample(*self.actor(next_obs), noise_next)
-            y = self._bellman_target(rew, next_obs, mask, next_act, next_log_prob, alpha)
-        c_loss, q = gradient.step(opts[0], lambda q_fn: critic_loss(q_fn, obs, act, y),
-                                  self.critic)
-        # The actor through the just-updated critic, the temperature on the actor's log pi.
-        a_loss, log_prob = gradient.step(
-            opts[1], lambda pi: actor_loss(pi, self.critic, obs, noise_pi, alpha), self.actor)
-        info = {
-            "critic_loss": c_loss,
-            "actor_loss": a_loss,
-            "q": q.detach().mean(),
-            "entropy": -log_prob.detach().mean(),
-            "alpha": alpha,
-        }
-        if self.learn_alpha:
-            info["alpha_loss"], _ = gradient.step(
-                opts[2], lambda la: alpha_loss(la, log_prob, self.target_entropy), self.log_alpha)
-        polyak_(self._target, self._online, self.tau)
+        if self.crossq:
+            y_of = lambda next_q: soft_target(rew, mask, self.gamma, next_q, alpha,  # noqa: E731
+                                              next_log_prob)
+            c_loss, q = gradient.step(opts[0], lambda q_fn: crossq_critic_loss(
+                q_fn, obs, act, next_obs, next_act, y_of), self.critic)
+        else:
+            with torch.no_grad():
+                y = self._bellman_target(rew, next_obs, mask, next_act, next_log_prob, alpha)
+            c_loss, q = gradient.step(opts[0], lambda q_fn: critic_loss(q_fn, obs, act, y),
+                                      self.critic)
+        info = {"critic_loss": c_loss, "q": q.detach().mean(), "alpha": alpha}
+        if actor_step:
+            # The actor through the just-updated critic, the temperature on the actor's log pi.
+            info["actor_loss"], log_prob = gradient.step(
+                opts[1], lambda pi: actor_loss(pi, self.critic, obs, noise_pi, alpha), self.actor)
+            info["entropy"] = -log_prob.detach().mean()
+            if self.learn_alpha:
+                info["alpha_loss"], _ = gradient.step(
+                    opts[2], lambda la: alpha_loss(la, log_prob, self.target_entropy),
+                    self.log_alpha)
+        if not self.crossq:
+            polyak_(self._target, self._online, self.tau)
         return info
 
     def _bellman_target(self, rew, next_obs, mask, next_act, next_log_prob, alpha) -> Tensor:
         """Critic target y = r + mask * gamma * (min_k Q'_k(s', a') - alpha log pi(a'|s')),
         a' ~ pi(s'); call without autograd."""
         next_q = self.critic_target.no_grad(next_obs, next_act).min(0).values
-        return rew + mask * self.gamma * (next_q - alpha * next_log_prob)
+        return soft_target(rew, mask, self.gamma, next_q, alpha, next_log_prob)
 
     def state_dict(self) -> dict:
         return {
             "actor": self.actor.state_dict(),
             "critic": self.critic.state_dict(),
-            "critic_target": self.critic_target.state_dict(),
+            "critic_target": None if self.crossq else self.critic_target.state_dict(),
             "actor_opt": self.actor_opt.state_dict(),
             "critic_opt": self.critic_opt.state_dict(),
             "alpha_opt": None if self.alpha_opt is None else self.alpha_opt.state_dict(),
             "log_alpha": self.log_alpha.detach().clone(),
             "generator": self.generator.get_state(),
+            "updates": self.updates,
         }
 
     def load_state_dict(self, state: dict) -> None:
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
-        self.critic_target.load_state_dict(state["critic_target"])
+        if not self.crossq:
+            self.critic_target.load_state_dict(state["critic_target"])
         self.actor_opt.load_state_dict(state["actor_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
         if self.alpha_opt is not None:
@@ -172,3 +219,4 @@ class SAC:
         with torch.no_grad():
             self.log_alpha.copy_(state["log_alpha"])
         self.generator.set_state(state["generator"])
+        self.updates = int(state.get("updates", 0))  # checkpoints before D-LEARN-12: delay 1

@@ -19,7 +19,7 @@ from typing import Any
 
 import ml_collections
 
-from srlvic.run import config_safety
+from srlvic.run import config_learner, config_safety
 from srlvic.run.checks import (  # noqa: F401  the rule builders, re-exported
     Check,
     _is_int,
@@ -253,11 +253,7 @@ RULES: dict[str, Check] = {
     "agent.compile": boolean,
     "agent.compile_after": non_negative_int,
     "agent.offline_task_fraction": lambda v: None if v == 0 else open_interval(0, 1)(v),  # 0: off
-    "agent.critic_layernorm": boolean,
-    "agent.actor_layernorm": boolean,
-    "agent.exploration_noise_beta": non_negative,  # D-LEARN-8
-    "agent.target_entropy_per_dim":  # D-LEARN-9
-        lambda v: None if _is_number(v) else "must be a finite number",
+    **config_learner.RULES,  # agent.*_layernorm, the noise, the entropy, the critic (D-LEARN-*)
     "agent.reproducible": boolean,  # D-REPRO-1
     **config_safety.RULES,  # agent.recovery_*, agent.gate_*, offline.*_starts (D-SAFE-1..4)
     # offline (S21, S22)
@@ -346,6 +342,7 @@ def _cross_checks(flat: dict[str, Any]) -> None:
     if (mix := flat.get("agent.offline_task_fraction")) and flat.get("task.layout") == "gen:*":
         _fail("agent.offline_task_fraction", mix, "must be 0 on task.layout gen:* (D-LEARN-1)")
     config_safety.cross_checks(flat, _fail)
+    config_learner.cross_checks(flat, _fail)
     _check_layout_file(flat)
     listed = _listed_offline_points(flat.get("task.layout"))
     if points is not None and listed is not None and points != listed:
