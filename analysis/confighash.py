@@ -12,7 +12,6 @@ import hashlib
 import json
 from typing import Any
 
-
 # Agent keys at the value every trial ran before the key existed: left out of the identity there.
 AS_BEFORE = {
     "constraint_capacity": 0,  # 0 = agent.replay_capacity, as before the key (D-REL-9)
