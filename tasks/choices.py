@@ -1,5 +1,5 @@
-"""The allowed values of the task's and the controller's categorical settings, defined once
-(D-ARCH-11).
+"""The allowed values of the task's and the controller's categorical settings, and the slices of
+the task's observation the safety critic may read (agent.risk_obs), defined once (D-ARCH-11).
 
 `srlvic.run.config_checks` validates a whole experiment config against these before a trial
 starts; the modules that dispatch on a value (`tasks.maze_task`, `tasks.obstacles`,
@@ -17,3 +17,6 @@ REWARDS = ("paper", "progress")  # task.reward (S7)
 FRICTION_CONES = ("pyramidal", "elliptic")  # task.friction_cone
 DAMPINGS = ("literal", "inertia")  # controller.damping (S9)
 IMPLEMENTATIONS = ("reference", "fast")  # controller.implementation (S13: the fast path)
+# agent.risk_obs (D-SAFE-11): how many leading entries of the task's observation [F, T, P] the
+# safety critic and the recovery policy read: the wrench (S15) or the wrench and the position.
+RISK_OBS = {"wrench": 6, "wrench_position": 9}

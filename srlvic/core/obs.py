@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-WRENCH_DIM = 6
-# D-SAFE-11: agent.risk_obs -> how many leading scaled entries Q_risk and the recovery policy read.
-RISK_OBS = {"wrench": WRENCH_DIM, "wrench_position": 9}
+from tasks.choices import RISK_OBS  # D-SAFE-11: agent.risk_obs -> the leading entries read
 
 
 def risk_dim(agent_cfg) -> int:
@@ -42,8 +40,3 @@ class ObsScaler:
         if obs9.shape[-1] != 9:
             raise ValueError(f"expected (..., 9) observations, got shape {obs9.shape}")
         return (obs9 / self.scale).astype(np.float32)
-
-    @staticmethod
-    def wrench(obs_scaled9: np.ndarray) -> np.ndarray:
-        """The scaled 6-D wrench of a scaled observation (S15)."""
-        return np.asarray(obs_scaled9)[..., :WRENCH_DIM]

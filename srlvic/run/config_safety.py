@@ -11,6 +11,8 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+from tasks.choices import RISK_OBS
+
 
 def _number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
@@ -34,7 +36,7 @@ RULES = {
     "agent.recovery_risk_reduce": _choice("max", "mean", "min"),
     "agent.recovery_relief": lambda v: None if _number(v) and v >= 0
     else "must be a number >= 0 (0 = Recovery RL's loss, no relief term)",
-    "agent.risk_obs": _choice("wrench", "wrench_position"),
+    "agent.risk_obs": _choice(*RISK_OBS),
     "agent.gate_recheck": lambda v: None if isinstance(v, bool) else "must be True or False",
     "agent.gate_relieve": lambda v: None if isinstance(v, bool) else "must be True or False",
     "agent.gate_relieve_retreat": _share,

@@ -108,6 +108,9 @@ def test_the_constraint_buffer_must_hold_the_offline_data():
     ("constraint_capacity", 0, 20000),  # D-REL-9: 0 = as before the key
     ("gate_relieve_tangential", 2.0, 0.3),  # D-SAFE-10: 2.0 bounds nothing
     ("risk_obs", "wrench", "wrench_position"),  # D-SAFE-11: the paper's critic input
+    ("critic", "target", "crossq"),  # D-LEARN-12: SAC's critic, the actor every step, beta1
+    ("policy_delay", 1, 3),
+    ("adam_beta1", 0.9, 0.5),
 ])
 def test_a_key_at_its_as_before_value_keeps_every_trial_identity(key, default, other):
     config = srl_vic.get_config("quick")

@@ -4,13 +4,12 @@ import pytest
 from srlvic.core.obs import ObsScaler
 
 
-def test_scaling_and_wrench():
+def test_scaling():
     scaler = ObsScaler(force_scale=10.0, torque_scale=1.0, position_scale=0.2)
     obs = np.array([10.0, -20.0, 5.0, 1.0, -2.0, 0.5, 0.2, 0.4, -0.1])
     scaled = scaler(obs)
     assert scaled.dtype == np.float32
     np.testing.assert_allclose(scaled, [1, -2, 0.5, 1, -2, 0.5, 1, 2, -0.5], rtol=1e-6)
-    np.testing.assert_array_equal(ObsScaler.wrench(scaled), scaled[:6])
     assert scaler(np.stack([obs, obs])).shape == (2, 9)
 
 
