@@ -55,14 +55,24 @@ MUTATIONS = (
     ),
     Mutation(
         "sac-target-no-mask", "srlvic/agents/sac.py",
-        "return rew + mask * self.gamma * (next_q - alpha * next_log_prob)",
-        "return rew + self.gamma * (next_q - alpha * next_log_prob)",
+        "return rew + mask * gamma * (next_q - alpha * next_log_prob)",
+        "return rew + gamma * (next_q - alpha * next_log_prob)",
         "tests/srlvic/agents/test_sac.py", "the S19 mask in the SAC critic target",
     ),
     Mutation(
         "compiled-adam-betas", "srlvic/agents/gradient.py",
         'beta1, beta2 = group["betas"]', 'beta2, beta1 = group["betas"]',
         "tests/srlvic/agents/test_compiled.py", "the compiled path's Adam (D-PERF-3)",
+    ),
+    Mutation(
+        "crossq-target-not-held", "srlvic/agents/sac.py",
+        "q, next_q = q_all[:, :n], q_all[:, n:].detach()", "q, next_q = q_all[:, :n], q_all[:, n:]",
+        "tests/srlvic/agents/test_crossq.py", "CrossQ's target held constant (D-LEARN-12)",
+    ),
+    Mutation(
+        "policy-delay-ignored", "srlvic/agents/sac.py",
+        "self.updates % self.policy_delay == 0)", "True)",
+        "tests/srlvic/agents/test_crossq.py", "the actor's delay (D-LEARN-12)",
     ),
 )
 
