@@ -164,14 +164,14 @@ class SAC:
         alpha = self.alpha
         with torch.no_grad():
             next_act, next_log_prob = squashed_sample(*self.actor(next_obs), noise_next)
+            if not self.crossq:
+                y = self._bellman_target(rew, next_obs, mask, next_act, next_log_prob, alpha)
         if self.crossq:
             y_of = lambda next_q: soft_target(rew, mask, self.gamma, next_q, alpha,  # noqa: E731
                                               next_log_prob)
             c_loss, q = gradient.step(opts[0], lambda q_fn: crossq_critic_loss(
                 q_fn, obs, act, next_obs, next_act, y_of), self.critic)
         else:
-            with torch.no_grad():
-                y = self._bellman_target(rew, next_obs, mask, next_act, next_log_prob, alpha)
             c_loss, q = gradient.step(opts[0], lambda q_fn: critic_loss(q_fn, obs, act, y),
                                       self.critic)
         info = {"critic_loss": c_loss, "q": q.detach().mean(), "alpha": alpha}
