@@ -1,5 +1,6 @@
-"""The allowed values of the task's and the controller's categorical settings, and the slices of
-the task's observation the safety critic may read (agent.risk_obs), defined once (D-ARCH-11).
+"""The allowed values of the task's and the controller's categorical settings, the slices of the
+task's observation the safety critic may read (agent.risk_obs) and the task critics
+(agent.critic), defined once (D-ARCH-11).
 
 `srlvic.run.config_checks` validates a whole experiment config against these before a trial
 starts; the modules that dispatch on a value (`tasks.maze_task`, `tasks.obstacles`,
@@ -20,3 +21,5 @@ IMPLEMENTATIONS = ("reference", "fast")  # controller.implementation (S13: the f
 # agent.risk_obs (D-SAFE-11): how many leading entries of the task's observation [F, T, P] the
 # safety critic and the recovery policy read: the wrench (S15) or the wrench and the position.
 RISK_OBS = {"wrench": 6, "wrench_position": 9}
+# agent.critic (D-LEARN-12): SAC's twin critics with a Polyak target, or CrossQ's (agents/sac.py).
+CRITICS = ("target", "crossq")

@@ -20,6 +20,7 @@ from torch import Tensor
 
 import srlvic.agents.gradient as gradient
 from srlvic.agents.networks import GaussianActor, TwinQ, polyak_, squashed_sample
+from tasks.choices import CRITICS  # D-LEARN-12: agent.critic
 
 
 def critic_loss(critic, obs, act, y) -> tuple[Tensor, Tensor]:
@@ -55,9 +56,6 @@ def actor_loss(actor, critic: TwinQ, obs, noise, alpha) -> tuple[Tensor, Tensor]
 def alpha_loss(log_alpha, log_prob: Tensor, target_entropy: float) -> tuple[Tensor, tuple]:
     """Temperature: -mean(log_alpha * (log pi + target_entropy)), log pi held constant; no aux."""
     return -(log_alpha * (log_prob.detach() + target_entropy)).mean(), ()
-
-
-CRITICS = ("target", "crossq")  # D-LEARN-12: SAC's twin critics with a Polyak target, CrossQ's
 
 
 class SAC:
