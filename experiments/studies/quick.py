@@ -7,7 +7,9 @@ for training episodes (D-START-1; evaluations and the final test start at the en
     python -m srlvic.evaluate --run=DIR/srl_vic-quick/seed_<n> --episodes=100   # F5 (D-STUDY-2)
     python -m analysis.findings --runs=DIR
 
-Variants: `:quick` (default) and `:smoke` (every experiment at smoke scale, one seed; tests).
+Variants: `:quick` (default), `:five` (SRL-VIC and Std_RL-VIC at seeds 0-4: the same trials as
+`:quick` for seeds 0-2 plus two more seeds, so a workdir that holds the quick study runs only the
+new ones; D-STUDY-4) and `:smoke` (every experiment at smoke scale, one seed; tests).
 The paper's own reward is the same study with one more shared override, from the command line:
 `--set=task.reward=paper` (see `srlvic.study`).
 """
@@ -33,8 +35,10 @@ def get_study(variant: str | None = None) -> dict:
     }
     if variant == "smoke":
         study.update(name="quick-smoke", variant="smoke", seeds="0")
+    elif variant == "five":
+        study.update(name="quick-five", experiments=EXPERIMENTS[:2], seeds="0-4")
     elif variant not in (None, "", "quick"):
-        raise ValueError(f"unknown study variant {variant!r} (allowed: quick, smoke)")
+        raise ValueError(f"unknown study variant {variant!r} (allowed: quick, five, smoke)")
     return study
 
 

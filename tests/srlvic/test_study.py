@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import glob
+import os
 import re
 import subprocess
 import sys
@@ -114,6 +115,27 @@ def test_the_committed_quick_study_is_todays_quick_study():
     trials = S.resolve_trials(S.load_study("experiments/studies/quick.py"), runs,
                               {"offline.dataset_dir": dataset_dir})
     assert len(trials) == 12 and [t[2] for t in trials] == ["done"] * 12
+
+
+def test_the_five_seed_variant_extends_the_committed_quick_study():
+    """`quick.py:five` (D-STUDY-4) is the quick study's SRL-VIC and Std_RL-VIC at seeds 0-4: on the
+    committed records its seeds 0-2 resolve as the finished quick-study trials (same identity), so
+    the command runs only seeds 3 and 4, and every committed seed beyond them is finished too."""
+    import json
+
+    runs = "results/quick/progress"
+    dataset_dir = json.load(open(sorted(glob.glob(f"{runs}/*/seed_*/config.json"))[0]))[
+        "config"]["offline"]["dataset_dir"]
+    trials = S.resolve_trials(S.load_study("experiments/studies/quick.py:five"), runs,
+                              {"offline.dataset_dir": dataset_dir})
+    assert [(c.name, c.seed) for c, _, _ in trials] == [
+        (f"{e}-quick", s) for e in ("srl_vic", "std_rl_vic") for s in range(5)]
+    states = {(c.name, c.seed): state for c, _, state in trials}
+    assert all(states[(f"{e}-quick", s)] == "done" for e in ("srl_vic", "std_rl_vic")
+               for s in range(3))
+    for (name, seed), state in states.items():  # a committed extra seed is a finished trial
+        if os.path.exists(f"{runs}/{name}/seed_{seed}/config.json"):
+            assert state == "done", (name, seed)
 
 
 def test_cohort_entries_get_their_own_overrides_and_names(tmp_path):
