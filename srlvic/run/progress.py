@@ -11,6 +11,7 @@ budget that ends training gets a line. A queued trial of a pool has no bar until
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import sys
@@ -240,22 +241,51 @@ def _done_summary(path: str) -> dict[str, Any] | None:
         return None
 
 
+LAST = 50  # the last-episodes window of the summary (the findings' late success, D-STUDY-5)
+
+
+def _late_success(path: str, last: int = LAST) -> float | None:
+    """Success rate over the trial's last `last` training episodes (episodes.csv), None without."""
+    try:
+        with open(os.path.join(path, "episodes.csv"), newline="") as f:
+            rows = list(csv.DictReader(f))[-last:]
+    except OSError:
+        return None
+    return sum(int(r["success"]) for r in rows) / len(rows) if rows else None
+
+
 def summary_table(trials: Sequence[tuple[ml_collections.ConfigDict, str, str]]) -> str:
-    """One line per experiment: finished seeds, cumulative S and V, (S+1)/(V+1), final test."""
-    rows: dict[str, list[dict[str, Any]]] = {}
+    """One line per finished trial (its seed, episodes, cumulative S and V, (S+1)/(V+1), success
+    over the last 50 episodes, final test) and, for an experiment of several seeds, its total
+    (the late success averaged over seeds)."""
+    rows: dict[str, list[tuple[int, dict[str, Any], float | None]]] = {}
     for cfg, path, _ in trials:
-        rows.setdefault(cfg.name, []).append(_done_summary(path) or {})
-    head = (f"{'experiment':<34} {'seeds':>5} {'succ':>6} {'viol':>6} {'(S+1)/(V+1)':>11} "
-            f"{'test succ':>10} {'test viol':>9}")
+        done = _done_summary(path)
+        rows.setdefault(cfg.name, []).append(
+            (int(cfg.seed), done or {}, _late_success(path) if done else None))
+    head = (f"{'experiment':<30} {'seed':>5} {'episodes':>8} {'succ':>5} {'viol':>5} "
+            f"{'(S+1)/(V+1)':>11} {f'succ last {LAST}':>12} {'test succ':>9} {'test viol':>9}")
     lines = [head, "-" * len(head)]
-    for name, done in rows.items():
-        fin = [d for d in done if d]
-        s = sum(int(d.get("successes", 0)) for d in fin)
-        v = sum(int(d.get("violations", 0)) for d in fin)
-        tests = [d.get("final_test") or {} for d in fin]
-        t_n = sum(int(t.get("episodes", 0)) for t in tests)
-        t_s = sum(int(t.get("successes", 0)) for t in tests)
-        t_v = sum(int(t.get("violations", 0)) for t in tests)
-        lines.append(f"{name:<34} {len(fin):>2}/{len(done):<2} {s:>6} {v:>6} "
-                     f"{(s + 1) / (v + 1):>11.3f} {f'{t_s}/{t_n}':>10} {t_v:>9}")
+
+    def line(name, seed, done, late):
+        s, v = int(done.get("successes", 0)), int(done.get("violations", 0))
+        test = done.get("final_test") or {}
+        late_text = "-" if late is None else f"{late:.2f}"
+        test_text = f"{test.get('successes', 0)}/{test.get('episodes', 0)}"
+        return (f"{name:<30} {seed:>5} {done.get('episodes', 0):>8} {s:>5} {v:>5} "
+                f"{(s + 1) / (v + 1):>11.3f} {late_text:>12} {test_text:>9} "
+                f"{test.get('violations', 0):>9}")
+
+    for name, seeds in rows.items():
+        fin = [(seed, d, late) for seed, d, late in seeds if d]
+        lines += [line(name, seed, d, late) for seed, d, late in fin]
+        if len(seeds) > 1 or not fin:
+            total = {k: sum(int(d.get(k, 0)) for _, d, _ in fin)
+                     for k in ("episodes", "successes", "violations")}
+            total["final_test"] = {k: sum(int((d.get("final_test") or {}).get(k, 0))
+                                          for _, d, _ in fin)
+                                   for k in ("episodes", "successes", "violations")}
+            lates = [late for _, _, late in fin if late is not None]
+            lines.append(line(name, f"{len(fin)}/{len(seeds)}", total,
+                              sum(lates) / len(lates) if lates else None))
     return "\n".join(lines)

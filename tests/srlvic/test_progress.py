@@ -161,3 +161,27 @@ def test_queued_trials_have_no_bar_and_running_ones_share_the_lowest_lines(capsy
     plan = progress.queued_line([(c, "") for c in configs], 2)
     assert plan.endswith("queued: srl_vic-smoke seed 2")
     assert progress.queued_line([(c, "") for c in configs], 3) is None
+
+
+def test_the_study_summary_shows_each_seed_and_its_late_success():
+    """The summary a study ends with (D-STUDY-5), on the committed quick study's SRL-VIC trials:
+    one line per seed with its success over the last 50 training episodes and its final test,
+    then the experiment's total; a trial that has not finished shows in the total's count only."""
+    import pandas as pd
+
+    runs = os.path.join(ROOT, "results", "quick", "progress", "srl_vic-quick")
+    trials = []
+    for seed in (0, 1, 7):  # seed 7 has no records
+        cfg = srl_vic.get_config("quick")
+        cfg.seed = seed
+        trials.append((cfg, os.path.join(runs, f"seed_{seed}"), "done"))
+    lines = progress.summary_table(trials).splitlines()
+    assert len(lines) == 2 + 2 + 1
+    late = []
+    for seed in (0, 1):
+        episodes = pd.read_csv(os.path.join(runs, f"seed_{seed}", "episodes.csv"))
+        late.append(episodes.success.tail(50).mean())
+        assert lines[2 + seed].split()[1:3] == [str(seed), str(len(episodes))]
+        assert lines[2 + seed].split()[6] == f"{late[-1]:.2f}"
+    total = lines[4].split()
+    assert total[1] == "2/3" and total[6] == f"{sum(late) / 2:.2f}"

@@ -138,6 +138,21 @@ def test_the_five_seed_variant_extends_the_committed_quick_study():
             assert state == "done", (name, seed)
 
 
+def test_the_demo_study_is_the_quick_studys_first_two_srl_vic_trials():
+    """The README's first run (`demo.py`, D-STUDY-5) resolves onto the committed quick study as its
+    finished SRL-VIC trials at seeds 0 and 1: the same identity, so the same records."""
+    import json
+
+    runs = "results/quick/progress"
+    dataset_dir = json.load(open(f"{runs}/srl_vic-quick/seed_0/config.json"))["config"][
+        "offline"]["dataset_dir"]
+    trials = S.resolve_trials(S.load_study("demo"), runs, {"offline.dataset_dir": dataset_dir})
+    assert [(c.name, c.seed, state) for c, _, state in trials] == [
+        ("srl_vic-quick", 0, "done"), ("srl_vic-quick", 1, "done")]
+    with pytest.raises(cli.LaunchError, match="unknown study variant 'five'"):
+        S.load_study("demo:five")
+
+
 def test_cohort_entries_get_their_own_overrides_and_names(tmp_path):
     study = {"name": "c", "variant": "smoke", "seeds": "0", "overrides": {"task.reward": "paper"},
              "grid": {}, "experiments": [
