@@ -241,6 +241,9 @@ def agent_config() -> ml_collections.ConfigDict:
     # D-SAFE-10: with gate_relieve, the longest part of the relieved move along the contact
     # (normalised; 2.0 or more = no bound, as D-SAFE-9; 0.3 = slides at most 9 mm per action).
     a.gate_relieve_tangential = 2.0
+    # D-SAFE-12: the gate's own actions (recovery, fallback) at k_min in both axes (False = the
+    # recovery's stiffness, Recovery RL): at k_min a 3 cm move holds at most about 13 N.
+    a.gate_soft = False
     a.torch_threads = 1
     # D-PERF-1: run every learner update (SAC; Q_risk + recovery) as one torch.compile graph
     # (srlvic/agents/gradient.py) once the learner has made `compile_after` eager updates, so a run

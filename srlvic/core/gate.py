@@ -28,6 +28,9 @@ least r (normalised units), so a move that only slides along a contact, or holds
 With a tangential bound t (`agent.gate_relieve_tangential`, D-SAFE-10; at TANGENTIAL_OFF or more
 no bound) the relieved move's part along the contact is at most t long, so a move that leaves one
 wall does not cross the narrow channel into the next surface at full stride.
+Soft (D-SAFE-12, `agent.gate_soft`; off = Recovery RL): every action the gate hands out instead of
+the task's (recovery or fallback, relieved or not) is at k_min in both axes, whatever stiffness the
+recovery chose, its move unchanged: a retreat that crosses the channel meets the far wall softly.
 `RiskGate.last` names what the last call executed: 'task', 'recovery' or 'fallback'.
 
 `PassThroughGate` (Std_RL-VIC, S24) always executes the task action. Given a safety critic it still
@@ -61,6 +64,7 @@ class GateOptions(NamedTuple):
     relieve: bool = False  # D-SAFE-9
     retreat: float = 0.0  # D-SAFE-9: the least part of a relieved move along the force
     tangential: float = TANGENTIAL_OFF  # D-SAFE-10: the longest part along the contact
+    soft: bool = False  # D-SAFE-12: the gate's own actions at k_min
     contact_scaled: float = 0.1  # the contact threshold in scaled units: 1 N / force_scale
 
 
@@ -75,6 +79,7 @@ def gate_options(agent_cfg) -> GateOptions:
         relieve=bool(agent_cfg.get("gate_relieve", d.relieve)),
         retreat=float(agent_cfg.get("gate_relieve_retreat", d.retreat)),
         tangential=float(agent_cfg.get("gate_relieve_tangential", d.tangential)),
+        soft=bool(agent_cfg.get("gate_soft", d.soft)),
         contact_scaled=IN_CONTACT_N / float(agent_cfg.force_scale),
     )
 
@@ -169,6 +174,8 @@ class RiskGate:
             # The scaled wrench's force entries share one scale, so their direction is the force's.
             a_rec = relieve(a_rec, wrench[:2], self.options.contact_scaled, self.options.retreat,
                             self.options.tangential)
+        if self.options.soft:  # D-SAFE-12
+            a_rec = np.concatenate([[-1.0, -1.0], a_rec[2:]])  # normalised -1 = task.k_min
         return a_rec, True, risk
 
     def _recheck(self, wrench: np.ndarray, a_task: np.ndarray, a_rec: np.ndarray) -> np.ndarray:

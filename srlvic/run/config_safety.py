@@ -40,6 +40,7 @@ RULES = {
     "agent.gate_recheck": lambda v: None if isinstance(v, bool) else "must be True or False",
     "agent.gate_relieve": lambda v: None if isinstance(v, bool) else "must be True or False",
     "agent.gate_relieve_retreat": _share,
+    "agent.gate_soft": lambda v: None if isinstance(v, bool) else "must be True or False",
     "agent.gate_relieve_tangential": lambda v: None if _number(v) and v >= 0
     else "must be a number >= 0 (normalised; 2.0 or more = no bound)",
     "agent.gate_fallback": _choice("least_risky", "along_force"),

@@ -1,7 +1,5 @@
-"""Safety-layer audit (D-SAFE-5): `python -m srlvic.safety_audit --run=TRIAL [--states=N]
-[--grid=G] [--forces=5,10,15,20] [--out=DIR] [--overwrite] [--gate_recheck=on|off]
-[--gate_fallback=least_risky|along_force]` on a Recovery RL trial with a checkpoint (finished, or
-stopped or still running: its newest checkpoint).
+"""Safety-layer audit (D-SAFE-5): `python -m srlvic.safety_audit --run=TRIAL` (`--help`: the flags)
+on a Recovery RL trial with a checkpoint (finished, or stopped or still running: the newest one).
 
 States, each a full simulator state (tasks.snapshot):
 - `records`: N states of the trial's own training episodes in steps.csv (complete episodes only),
@@ -283,6 +281,7 @@ def _config_flat(config) -> dict[str, Any]:
             "gate_relieve": bool(a.get("gate_relieve", False)),
             "gate_relieve_retreat": float(a.get("gate_relieve_retreat", 0.0)),
             "gate_relieve_tangential": float(a.get("gate_relieve_tangential", 2.0)),
+            "gate_soft": bool(a.get("gate_soft", False)),
             "contact_starts": float(o.get("contact_starts", 0.0)),
             "ball_starts": float(o.get("ball_starts", 0.0)),
             "pretrain_updates": int(o.pretrain_updates)}
@@ -367,6 +366,8 @@ def _define_flags() -> None:
                       "Audit the gate with agent.gate_recheck on/off (default: the trial's).")
     flags.DEFINE_enum("gate_fallback", None, ["least_risky", "along_force"],
                       "Audit the gate with this agent.gate_fallback (default: the trial's).")
+    flags.DEFINE_enum("gate_soft", None, ["on", "off"],
+                      "Audit the gate with agent.gate_soft on/off (D-SAFE-12).")
     require("run", "a trial directory")
 
 
@@ -377,7 +378,8 @@ def main(argv: Sequence[str]) -> None:
 
     def work() -> str:
         forces = parse_forces(FLAGS.forces)
-        gate = {} if FLAGS.gate_recheck is None else {"gate_recheck": FLAGS.gate_recheck == "on"}
+        gate = {k: getattr(FLAGS, k) == "on" for k in ("gate_recheck", "gate_soft")
+                if getattr(FLAGS, k) is not None}
         if FLAGS.gate_fallback is not None:
             gate["gate_fallback"] = FLAGS.gate_fallback
         out, summary = audit_run(FLAGS.run, FLAGS.states, FLAGS.grid, forces, FLAGS.out,

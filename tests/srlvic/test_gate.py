@@ -247,3 +247,60 @@ def test_a_relieved_push_into_a_wall_lets_the_force_fall_in_the_simulator():
     slide = np.array([-1.0, -1.0, 0.6 * unit[1], -0.6 * unit[0]])  # along the wall, at k_min
     backed = env.step(relieve(slide, np.array([fx, fy]) / config.agent.force_scale, 0.1, 0.3))[0]
     assert np.hypot(*backed[:2]) < 1.0
+
+
+def test_the_soft_gate_sets_only_the_stiffness_of_its_own_actions():
+    """D-SAFE-12: with `soft`, what the gate hands out instead of the task action is at k_min in
+    both axes, its move as the relief leaves it; a task action it passes is untouched; off, the
+    gate is as before."""
+    from experiments import srl_vic
+    from srlvic.core.gate import GateOptions, gate_options
+
+    obs = np.zeros(9, dtype=np.float32)
+    obs[0] = -0.5  # 5 N along -x; the stub recovery's move (0.1, -0.1) points into it
+    soft = RiskGate(StubCritic(0.9), StubRecovery(), 0.7, GateOptions(relieve=True, soft=True))
+    a, recovered, _ = soft.select(obs, A_TASK, deterministic=True)
+    assert recovered and np.allclose(a, [-1.0, -1.0, 0.0, -0.1])
+    free = RiskGate(StubCritic(0.9), StubRecovery(), 0.7, GateOptions(soft=True))
+    rec = StubRecovery().act(None, True)
+    assert np.allclose(free.select(np.zeros(9, np.float32), A_TASK, True)[0],
+                       [-1.0, -1.0, *rec[2:]])  # out of contact too
+    passed = RiskGate(StubCritic(0.1), StubRecovery(), 0.7, GateOptions(soft=True))
+    assert np.array_equal(passed.select(obs, A_TASK, True)[0], np.clip(A_TASK, -1, 1))
+    config = srl_vic.get_config("quick")
+    assert not gate_options(config.agent).soft
+    config.agent.gate_soft = True
+    assert gate_options(config.agent).soft
+
+
+def test_a_soft_retreat_meets_the_far_wall_softly_in_the_simulator():
+    """Real physics (D-SAFE-12): from a wall pressed at 10 N, two full 3 cm retreats cross the
+    channel's clearance into the far wall; at the recovery's k_max the second presses it past the
+    25 N limit, at k_min (the soft gate) it stays under half of it."""
+    from experiments import srl_vic
+    from srlvic.core import rollout
+    from srlvic.core.gate import GateOptions
+    from tasks import scripted_moves, snapshot
+
+    config = srl_vic.get_config("smoke")
+    env = rollout.make_env(config, seed=0)
+    site = scripted_moves.contact_sites(env)[0]
+    env.reset(start_xy=lambda lay: site.point(lay, 0.5))
+    obs, f, _ = scripted_moves.press(env, site.direction, 10.0)
+    assert obs is not None and f > 5.0
+    unit = np.array([obs[0], obs[1]]) / np.hypot(obs[0], obs[1])
+
+    class Retreat:  # a recovery policy that backs off the first contact at k_max, 3 cm a step
+        def act(self, wrench, deterministic):
+            return np.array([1.0, 1.0, *unit])
+
+    snap = snapshot.take(env)
+    after = {}
+    for soft in (False, True):
+        gate = RiskGate(StubCritic(0.9), Retreat(), 0.7, GateOptions(soft=soft))
+        snapshot.restore(env, snap)
+        o = obs
+        for _ in range(2):
+            o = env.step(gate.select(o, A_TASK, True)[0])[0]
+        after[soft] = np.hypot(*o[:2])
+    assert after[True] < 12.5 < 25.0 < after[False]
