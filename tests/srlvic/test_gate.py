@@ -221,13 +221,12 @@ def test_gate_relieves_only_what_it_hands_out_instead_of_the_task_action():
         relieve=True)).select(obs, task, True)[0], task)
 
 
-def test_a_relieved_push_into_a_wall_lets_the_force_fall_in_the_simulator():
-    """Real physics: the peg pressed into a wall at 10 N; a k_max push further into it holds
-    the force, the same push relieved by the gate lets it fall."""
+def _pressed_at_10_newtons():
+    """The smoke config, its env with the peg pressed into the first contact site's wall at about
+    10 N (real physics), the observation there and |F|."""
     from experiments import srl_vic
     from srlvic.core import rollout
-    from srlvic.core.gate import relieve
-    from tasks import scripted_moves, snapshot
+    from tasks import scripted_moves
 
     config = srl_vic.get_config("smoke")
     env = rollout.make_env(config, seed=0)
@@ -235,6 +234,16 @@ def test_a_relieved_push_into_a_wall_lets_the_force_fall_in_the_simulator():
     env.reset(start_xy=lambda lay: site.point(lay, 0.5))
     obs, f, _ = scripted_moves.press(env, site.direction, 10.0)
     assert obs is not None and f > 5.0
+    return config, env, obs, f
+
+
+def test_a_relieved_push_into_a_wall_lets_the_force_fall_in_the_simulator():
+    """Real physics: the peg pressed into a wall at 10 N; a k_max push further into it holds
+    the force, the same push relieved by the gate lets it fall."""
+    from srlvic.core.gate import relieve
+    from tasks import snapshot
+
+    config, env, obs, f = _pressed_at_10_newtons()
     fx, fy = float(obs[0]), float(obs[1])
     unit = np.array([fx, fy]) / np.hypot(fx, fy)
     push = np.array([1.0, 1.0, -0.5 * unit[0] + 0.3 * unit[1], -0.5 * unit[1] - 0.3 * unit[0]])
@@ -277,17 +286,10 @@ def test_a_soft_retreat_meets_the_far_wall_softly_in_the_simulator():
     """Real physics (D-SAFE-12): from a wall pressed at 10 N, two full 3 cm retreats cross the
     channel's clearance into the far wall; at the recovery's k_max the second presses it past the
     25 N limit, at k_min (the soft gate) it stays under half of it."""
-    from experiments import srl_vic
-    from srlvic.core import rollout
     from srlvic.core.gate import GateOptions
-    from tasks import scripted_moves, snapshot
+    from tasks import snapshot
 
-    config = srl_vic.get_config("smoke")
-    env = rollout.make_env(config, seed=0)
-    site = scripted_moves.contact_sites(env)[0]
-    env.reset(start_xy=lambda lay: site.point(lay, 0.5))
-    obs, f, _ = scripted_moves.press(env, site.direction, 10.0)
-    assert obs is not None and f > 5.0
+    _, env, obs, _ = _pressed_at_10_newtons()
     unit = np.array([obs[0], obs[1]]) / np.hypot(obs[0], obs[1])
 
     class Retreat:  # a recovery policy that backs off the first contact at k_max, 3 cm a step
