@@ -45,7 +45,7 @@ def get_study(variant: str | None = None) -> dict:
 def srl_vic_beside(variant: str | None, name: str, suffix: str, overrides: dict) -> dict:
     """A study of SRL-VIC alone with `overrides` on top of this study's set, its trials named
     `srl_vic-<variant>-<suffix>`: an option measured against the quick study's `srl_vic-quick`,
-    seed for seed (relief_tangential.py, risk_position.py)."""
+    seed for seed (relief_tangential.py, risk_position.py, gate_soft.py)."""
     study = get_study(variant)
     study["name"] = study["name"].replace("quick", name, 1)
     study["experiments"] = ({"experiment": "srl_vic", "suffix": suffix, "overrides": overrides},)

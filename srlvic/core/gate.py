@@ -54,8 +54,8 @@ TANGENTIAL_OFF = 2.0
 
 
 class GateOptions(NamedTuple):
-    """The re-check of D-SAFE-3 and the relief of D-SAFE-9 (agent.gate_*); the default is
-    Recovery RL's gate."""
+    """The re-check of D-SAFE-3, the relief of D-SAFE-9 (-10) and the soft gate of D-SAFE-12
+    (agent.gate_*); the default is Recovery RL's gate."""
 
     recheck: bool = False
     fallback: str = "least_risky"

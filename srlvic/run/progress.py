@@ -242,6 +242,7 @@ def _done_summary(path: str) -> dict[str, Any] | None:
 
 
 LAST = 50  # the last-episodes window of the summary (the findings' late success, D-STUDY-5)
+WIDTHS = (8, 5, 5, 11, 12, 9, 9)  # the summary's columns after the experiment and the seed
 
 
 def _late_success(path: str, last: int = LAST) -> float | None:
@@ -249,30 +250,34 @@ def _late_success(path: str, last: int = LAST) -> float | None:
     try:
         with open(os.path.join(path, "episodes.csv"), newline="") as f:
             rows = list(csv.DictReader(f))[-last:]
-    except OSError:
+        return sum(int(r["success"]) for r in rows) / len(rows) if rows else None
+    except (OSError, ValueError, KeyError, csv.Error):  # missing or unreadable: no figure
         return None
-    return sum(int(r["success"]) for r in rows) / len(rows) if rows else None
 
 
 def summary_table(trials: Sequence[tuple[ml_collections.ConfigDict, str, str]]) -> str:
     """One line per finished trial (its seed, episodes, cumulative S and V, (S+1)/(V+1), success
-    over the last 50 episodes, final test) and, for an experiment of several seeds, its total
-    (the late success averaged over seeds)."""
+    over the last 50 episodes, final test) and, for an experiment of several seeds or of none
+    finished, its total: finished / all seeds, the sums, the late success averaged over seeds
+    ('-' where no seed has finished)."""
     rows: dict[str, list[tuple[int, dict[str, Any], float | None]]] = {}
     for cfg, path, _ in trials:
         done = _done_summary(path)
         rows.setdefault(cfg.name, []).append(
             (int(cfg.seed), done or {}, _late_success(path) if done else None))
-    head = (f"{'experiment':<30} {'seed':>5} {'episodes':>8} {'succ':>5} {'viol':>5} "
+    n = max([30, *map(len, rows)])  # the name column fits every name
+    head = (f"{'experiment':<{n}} {'seed':>5} {'episodes':>8} {'succ':>5} {'viol':>5} "
             f"{'(S+1)/(V+1)':>11} {f'succ last {LAST}':>12} {'test succ':>9} {'test viol':>9}")
     lines = [head, "-" * len(head)]
 
     def line(name, seed, done, late):
+        if not done.get("episodes"):  # nothing finished: no figures
+            return f"{name:<{n}} {seed:>5} " + " ".join(f"{'-':>{w}}" for w in WIDTHS)
         s, v = int(done.get("successes", 0)), int(done.get("violations", 0))
         test = done.get("final_test") or {}
         late_text = "-" if late is None else f"{late:.2f}"
         test_text = f"{test.get('successes', 0)}/{test.get('episodes', 0)}"
-        return (f"{name:<30} {seed:>5} {done.get('episodes', 0):>8} {s:>5} {v:>5} "
+        return (f"{name:<{n}} {seed:>5} {done.get('episodes', 0):>8} {s:>5} {v:>5} "
                 f"{(s + 1) / (v + 1):>11.3f} {late_text:>12} {test_text:>9} "
                 f"{test.get('violations', 0):>9}")
 

@@ -306,3 +306,19 @@ def test_a_soft_retreat_meets_the_far_wall_softly_in_the_simulator():
             o = env.step(gate.select(o, A_TASK, True)[0])[0]
         after[soft] = np.hypot(*o[:2])
     assert after[True] < 12.5 < 25.0 < after[False]
+
+
+def test_the_soft_gate_softens_the_re_checks_fallback_too():
+    """D-SAFE-12 with the re-check (D-SAFE-3): the fallback the critic picked, here the task
+    action itself (the only candidate it rates low), is executed at k_min, its move kept."""
+    from srlvic.core.gate import GateOptions
+
+    class TaskLeast(StubCritic):  # the task action 0.9 (the gate fires), every other one 0.95
+        def risk(self, wrench, act):
+            task = (act == torch.as_tensor(A_TASK, dtype=act.dtype)).all(-1)
+            return torch.where(task, 0.9, 0.95).to(torch.float32)
+
+    gate = RiskGate(TaskLeast(0.9), StubRecovery(), 0.7, GateOptions(recheck=True, soft=True))
+    a, recovered, _ = gate.select(np.zeros(9, np.float32), A_TASK, True)
+    assert recovered and gate.last == "fallback"
+    assert np.allclose(a, [-1.0, -1.0, *np.clip(A_TASK, -1, 1)[2:]])

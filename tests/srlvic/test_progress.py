@@ -4,6 +4,7 @@ from the captured output of a real smoke trial (with the one-off compile and the
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -184,4 +185,10 @@ def test_the_study_summary_shows_each_seed_and_its_late_success():
         assert lines[2 + seed].split()[1:3] == [str(seed), str(len(episodes))]
         assert lines[2 + seed].split()[6] == f"{late[-1]:.2f}"
     total = lines[4].split()
-    assert total[1] == "2/3" and total[6] == f"{sum(late) / 2:.2f}"
+    done = [json.load(open(os.path.join(runs, f"seed_{s}", "DONE"))) for s in (0, 1)]
+    n, s, v = (sum(d[k] for d in done) for k in ("episodes", "successes", "violations"))
+    assert total[1:6] == ["2/3", str(n), str(s), str(v), f"{(s + 1) / (v + 1):.3f}"]
+    assert total[6] == f"{sum(late) / 2:.2f}"
+    # One seed: its line, no total; no seed finished: a total of dashes.
+    assert len(progress.summary_table(trials[1:2]).splitlines()) == 3
+    assert progress.summary_table(trials[2:]).splitlines()[2].split()[1:] == ["0/1"] + ["-"] * 7

@@ -133,9 +133,10 @@ def test_the_five_seed_variant_extends_the_committed_quick_study():
     states = {(c.name, c.seed): state for c, _, state in trials}
     assert all(states[(f"{e}-quick", s)] == "done" for e in ("srl_vic", "std_rl_vic")
                for s in range(3))
-    for (name, seed), state in states.items():  # a committed extra seed is a finished trial
-        if os.path.exists(f"{runs}/{name}/seed_{seed}/config.json"):
-            assert state == "done", (name, seed)
+    for (name, seed), state in states.items():  # seeds 3-4: finished where committed, else new
+        if seed >= 3:
+            committed = os.path.exists(f"{runs}/{name}/seed_{seed}/config.json")
+            assert state == ("done" if committed else "new"), (name, seed)
 
 
 def test_the_demo_study_is_the_quick_studys_first_two_srl_vic_trials():
