@@ -22,6 +22,8 @@ AS_BEFORE = {
     "critic": "target",  # D-LEARN-12: SAC's critic, its actor every step, Adam's beta1
     "policy_delay": 1,
     "adam_beta1": 0.9,
+    "critic_heads": 2,  # D-LEARN-13: SAC's twins, the target's minimum over both
+    "critic_target_heads": 2,
 }
 
 

@@ -1,11 +1,14 @@
-"""The task learner's cost per environment step: `quick`'s SAC set against CrossQ (D-LEARN-12).
+"""The task learner's cost per environment step: `quick`'s SAC set against CrossQ (D-LEARN-12)
+and against REDQ's ensemble (D-LEARN-13).
 
 Times the SAC updates one environment step runs (batch 256, 1 torch thread), in the same process
 with the repeats interleaved: `quick`'s set, 10 compiled updates per step of the LayerNorm SAC at
 width 64 (D-LEARN-11), against CrossQ's critic at one eager update per step with the actor every
-third (`experiments/studies/crossq.py`), at width 256 (the study's) and 64. The compile is done
-before the timing. Keys: `step_ms_<set>` (median milliseconds of one step's updates) and
-`quick_over_<set>` (quick's time over the set's: above 1, the set costs less per step).
+third (`experiments/studies/crossq.py`), at width 256 (the study's) and 64, and against `quick`'s
+set with REDQ's ten critic heads, the target on two of them (`agent.critic_heads = 10`). The
+compile is done before the timing. Keys: `step_ms_<set>` (median milliseconds of one step's
+updates) and `quick_over_<set>` (quick's time over the set's: above 1, the set costs less per
+step).
 
     python benchmarks/learner_step.py --json
 """
@@ -31,6 +34,7 @@ SETS = {
     "quick": (64, 10, dict(compile_after=0, critic_layernorm=True)),
     "crossq_w256": (256, 1, dict(critic="crossq", policy_delay=3, adam_beta1=0.5)),
     "crossq_w64": (64, 1, dict(critic="crossq", policy_delay=3, adam_beta1=0.5)),
+    "redq10_w64": (64, 10, dict(compile_after=0, critic_layernorm=True, critic_heads=10)),
 }
 
 

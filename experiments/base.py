@@ -266,6 +266,11 @@ def agent_config() -> ml_collections.ConfigDict:
     a.critic = "target"
     a.policy_delay = 1
     a.adam_beta1 = 0.9
+    # D-LEARN-13: the task critic's heads (2 = SAC's twins; 10 = REDQ's ensemble) and the size of
+    # the random subset of them whose minimum is each update's Bellman target (REDQ: 2). With a
+    # strict subset the actor maximises the mean over all heads; at 2 and 2 this is SAC.
+    a.critic_heads = 2
+    a.critic_target_heads = 2
     # D-LEARN-8: power-law exponent of the task policy's exploration noise along a training
     # episode (srlvic/agents/noise.py): 0 = white (SAC, the paper), 1 = pink, 2 = red. Each
     # step's noise stays N(0, 1); only its correlation over time changes.

@@ -71,8 +71,19 @@ MUTATIONS = (
     ),
     Mutation(
         "policy-delay-ignored", "srlvic/agents/sac.py",
-        "self.updates % self.policy_delay == 0)", "True)",
+        "self.updates % self.policy_delay == 0, subset)", "True, subset)",
         "tests/srlvic/agents/test_crossq.py", "the actor's delay (D-LEARN-12)",
+    ),
+    Mutation(
+        "redq-target-all-heads", "srlvic/agents/sac.py",
+        "next_q = next_q.index_select(0, subset)", "next_q = next_q",
+        "tests/srlvic/agents/test_ensemble.py", "REDQ's target over a random subset (D-LEARN-13)",
+    ),
+    Mutation(
+        "redq-actor-min", "srlvic/agents/sac.py",
+        'self.actor_reduce = "min" if self.target_heads == self.heads else "mean"',
+        'self.actor_reduce = "min"',
+        "tests/srlvic/agents/test_ensemble.py", "REDQ's actor on the heads' mean (D-LEARN-13)",
     ),
 )
 

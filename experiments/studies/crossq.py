@@ -25,8 +25,4 @@ CROSSQ = {
 
 
 def get_study(variant: str | None = None) -> dict:
-    study = quick.get_study(variant)
-    study["name"] = study["name"].replace("quick", "crossq", 1)
-    study["experiments"] = tuple({"experiment": e, "suffix": "crossq", "overrides": CROSSQ}
-                                 for e in ("srl_vic", "std_rl_vic"))
-    return study
+    return quick.beside(variant, "crossq", "crossq", CROSSQ)

@@ -46,7 +46,16 @@ def srl_vic_beside(variant: str | None, name: str, suffix: str, overrides: dict)
     """A study of SRL-VIC alone with `overrides` on top of this study's set, its trials named
     `srl_vic-<variant>-<suffix>`: an option measured against the quick study's `srl_vic-quick`,
     seed for seed (relief_tangential.py, risk_position.py, gate_soft.py)."""
+    return beside(variant, name, suffix, overrides, EXPERIMENTS[:1])
+
+
+def beside(variant: str | None, name: str, suffix: str, overrides: dict,
+           experiments: tuple[str, ...] = EXPERIMENTS[:2]) -> dict:
+    """This study's `experiments` (SRL-VIC and Std_RL-VIC unless given) with `overrides` on top
+    of its set, the study named `name` and its trials `<stem>-<variant>-<suffix>`: a lever
+    measured against the quick study's trials, seed for seed (crossq.py, redq.py)."""
     study = get_study(variant)
     study["name"] = study["name"].replace("quick", name, 1)
-    study["experiments"] = ({"experiment": "srl_vic", "suffix": suffix, "overrides": overrides},)
+    study["experiments"] = tuple({"experiment": e, "suffix": suffix, "overrides": overrides}
+                                 for e in experiments)
     return study

@@ -67,6 +67,9 @@ def build(agent_cfg, *, obs_dim: int, risk_dim: int, act_dim: int, seed: int) ->
         critic=agent_cfg.get("critic", "target"),
         policy_delay=int(agent_cfg.get("policy_delay", 1)),
         adam_beta1=float(agent_cfg.get("adam_beta1", 0.9)),
+        # D-LEARN-13; configs written before these keys existed ran SAC's twins.
+        critic_heads=int(agent_cfg.get("critic_heads", 2)),
+        target_heads=int(agent_cfg.get("critic_target_heads", 2)),
     )
     if agent_cfg.algorithm == "sac":
         return Agents(task_policy, None, None)

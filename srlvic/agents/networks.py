@@ -1,6 +1,7 @@
 """Network pieces shared by the task policy, the safety critic and the recovery policy.
 
-- `TwinQ`: two independent 2-hidden-layer MLPs on concat(input, action). `no_grad` (targets) runs
+- `TwinQ`: independent 2-hidden-layer MLPs on concat(input, action), two of them (SAC's twins) or
+  `heads` (agent.critic_heads, D-LEARN-13: a REDQ-style ensemble). `no_grad` (targets) runs
   without autograd; `frozen`, `frozen_select` (actor, recovery losses) give gradients to the action
   only (detached weights), never building or filling critic gradients.
 - `GaussianActor`: the SAC tanh-Gaussian actor (S19).
@@ -78,26 +79,28 @@ def _norm(h: Tensor, norm: Norm | None, detach: bool = False) -> Tensor:
 
 
 class TwinQ(nn.Module):
-    """Q1, Q2 (input, action) -> (2, B): two independent Linear-ReLU-Linear-ReLU-Linear MLPs
-    (with `layernorm`, a LayerNorm before each ReLU, D-LEARN-2; with `batchnorm`, a BatchNorm on
-    the input and before each ReLU, D-LEARN-12).
+    """Q_1 .. Q_heads (input, action) -> (heads, B): independent Linear-ReLU-Linear-ReLU-Linear
+    MLPs, two by default (SAC's twins; more: D-LEARN-13), with `layernorm` a LayerNorm before each
+    ReLU (D-LEARN-2), with `batchnorm` a BatchNorm on the input and before each ReLU (D-LEARN-12).
 
     head: 'linear' (reward critic) or 'sigmoid' (Q_risk, S16: outputs in (0, 1)).
     """
 
     def __init__(self, in_dim: int, act_dim: int, hidden: int, head: str,
-                 layernorm: bool = False, batchnorm: bool = False):
+                 layernorm: bool = False, batchnorm: bool = False, heads: int = 2):
         super().__init__()
         if head not in ("linear", "sigmoid"):
             raise ValueError(f"head must be 'linear' or 'sigmoid', got {head!r}")
         if layernorm and batchnorm:
             raise ValueError("a TwinQ takes one norm: layernorm or batchnorm, not both")
+        if heads < 2:
+            raise ValueError(f"a TwinQ has at least 2 heads, got {heads}")
         self.head = head
         self.twins = nn.ModuleList(
             nn.Sequential(*([batch_norm(in_dim + act_dim)] if batchnorm else []),
                           *hidden_layers(in_dim + act_dim, hidden, layernorm, batchnorm),
                           linear(hidden, 1))
-            for _ in range(2)
+            for _ in range(heads)
         )
         # Per twin: its three Linears, its input norm (None without) and its two hidden norms
         # (None, None without).
@@ -113,16 +116,17 @@ class TwinQ(nn.Module):
         return torch.sigmoid(q) if self.head == "sigmoid" else q
 
     def forward(self, x: Tensor, act: Tensor) -> Tensor:
-        """Q_k(x, act) for k = 1, 2 with gradients to the weights, shape (2, B)."""
+        """Q_k(x, act) for every head k with gradients to the weights, shape (heads, B)."""
         xu = torch.cat([x, act], dim=-1)
         return self._out(torch.stack([twin(xu).squeeze(-1) for twin in self.twins]))
 
     @torch.no_grad()
     def _twin_activations(self, x: Tensor, act: Tensor) -> tuple[list, list, Tensor]:
-        """No-grad forward; returns the hidden activations h1[k], h2[k] and the outputs (2, B)."""
+        """No-grad forward; returns the hidden activations h1[k], h2[k] and the outputs
+        (heads, B)."""
         xu = torch.cat([x, act], dim=-1)
         h1, h2, q = [], [], []
-        for k in range(2):
+        for k in range(len(self.twins)):
             (l1, l2, l3), (n1, n2) = self._layers(k), self._norms[k]
             xu_k = _norm(xu, self._in_norms[k])
             h1.append(_norm(torch.addmm(l1.bias, xu_k, l1.weight.T), n1).relu_())
@@ -131,14 +135,14 @@ class TwinQ(nn.Module):
         return h1, h2, self._out(torch.stack(q))
 
     def no_grad(self, x: Tensor, act: Tensor) -> Tensor:
-        """Q_k(x, act), shape (2, B), without autograd (Bellman targets)."""
+        """Q_k(x, act), shape (heads, B), without autograd (Bellman targets)."""
         return self._twin_activations(x, act)[2]
 
     def frozen(self, x: Tensor, act: Tensor) -> Tensor:
         """Same value as forward, but gradients reach only `x`/`act`, never the weights."""
         xu = torch.cat([x, act], dim=-1)
         q = []
-        for k in range(2):
+        for k in range(len(self.twins)):
             (l1, l2, l3), (n1, n2) = self._layers(k), self._norms[k]
             h = _norm(xu, self._in_norms[k], detach=True)
             h = nn.functional.linear(h, l1.weight.detach(), l1.bias.detach())
@@ -149,10 +153,13 @@ class TwinQ(nn.Module):
         return self._out(torch.stack(q))
 
     def frozen_select(self, x: Tensor, act: Tensor, reduce: str) -> Tensor:
-        """min_k (reduce='min') or max_k ('max') of Q_k(x, act), shape (B,), differentiable in `act`
-        only, the weights frozen: plain autograd through `frozen` (D-PERF-2: a hand-derived
-        backward through the selected twin only gained at most 5 % and lost at hidden 64)."""
+        """min_k (reduce='min'), max_k ('max') or the mean over k ('mean', D-LEARN-13) of
+        Q_k(x, act), shape (B,), differentiable in `act` only, the weights frozen: plain autograd
+        through `frozen` (D-PERF-2: a hand-derived backward through the selected twin only gained
+        at most 5 % and lost at hidden 64)."""
         q = self.frozen(x, act)
+        if reduce == "mean":
+            return q.mean(0)
         return q.min(0).values if reduce == "min" else q.max(0).values
 
 

@@ -112,6 +112,8 @@ def test_the_constraint_buffer_must_hold_the_offline_data():
     ("critic", "target", "crossq"),  # D-LEARN-12: SAC's critic, the actor every step, beta1
     ("policy_delay", 1, 3),
     ("adam_beta1", 0.9, 0.5),
+    ("critic_heads", 2, 10),  # D-LEARN-13: SAC's twins, the target's minimum over both
+    ("critic_target_heads", 2, 1),
 ])
 def test_a_key_at_its_as_before_value_keeps_every_trial_identity(key, default, other):
     config = srl_vic.get_config("quick")
