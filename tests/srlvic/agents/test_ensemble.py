@@ -4,7 +4,8 @@ One eager update of a 5-head critic is recomputed by hand: the noise and then th
 heads drawn from the learner's generator, the Bellman target as the minimum over those two target
 heads, every head's MSE, one Adam step, then the actor's step through the updated critic on the
 mean over all heads. The compiled update matches the eager one; at a subset of all the heads
-nothing is drawn and the actor takes the minimum (SAC); the config passes the keys through.
+nothing is drawn and the actor takes the minimum (SAC); the config passes the keys through and
+refuses a subset larger than the heads.
 """
 
 import copy
@@ -12,10 +13,12 @@ import copy
 import pytest
 import torch
 
+from experiments import srl_vic
 from experiments.base import agent_config
 from srlvic.agents import build
 from srlvic.agents.networks import squashed_sample
 from srlvic.agents.sac import SAC
+from srlvic.run import config_checks
 from tests.srlvic.agents.test_compiled import _batches
 
 OBS, ACT, H, HEADS = 9, 4, 8, 5
@@ -120,7 +123,7 @@ def test_the_config_keys_build_the_ensemble():
 
 @pytest.mark.slow
 def test_the_compiled_update_matches_the_eager_one():
-    eager, comp = _sac(), _sac(compile_after=1)
+    eager, comp = _sac(critic_layernorm=True), _sac(critic_layernorm=True, compile_after=1)
     for batch in _batches(4):
         e, c = eager.update(batch), comp.update(batch)
         torch.testing.assert_close(c["critic_loss"], e["critic_loss"], atol=1e-5, rtol=1e-4)
@@ -128,3 +131,12 @@ def test_the_compiled_update_matches_the_eager_one():
         torch.testing.assert_close(p, q, atol=1e-5, rtol=1e-4)
     for p, q in zip(eager.actor.parameters(), comp.actor.parameters(), strict=True):
         torch.testing.assert_close(p, q, atol=1e-5, rtol=1e-4)
+
+
+def test_the_config_refuses_a_subset_above_the_heads():
+    config = srl_vic.get_config("quick")
+    config.agent.critic_heads, config.agent.critic_target_heads = 10, 2
+    config_checks.validate(config)
+    config.agent.critic_target_heads = 11
+    with pytest.raises(config_checks.ConfigError, match="agent.critic_target_heads"):
+        config_checks.validate(config)
