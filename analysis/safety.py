@@ -10,6 +10,9 @@ Definitions (shared by the audit tool and the report):
   it (the force the environment exerts on the peg points away from the contact), below -INTO_TOL
   (unit move x N), so that a move along the contact to float precision (the gate's relief,
   D-SAFE-9, read back from the float32 replay buffers: about 1e-7) is not counted as one.
+- An in-contact action is taken in **light** contact when |F| before it is under LIGHT_CONTACT_N
+  (a touch rather than a press: a 3 cm move at k_min holds about 9 N against a wall), in
+  **firm** contact otherwise; the relief shares are also given for each.
 - A **trap** is a run of consecutive recovery actions in one episode (TRAP_RUN or more: a trap
   counted in `traps`).
 - A violation is **caused by recovery** when the violating action (the last step of a violating
@@ -38,6 +41,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 IN_CONTACT_N = 1.0
+LIGHT_CONTACT_N = 5.0
 INTO_TOL = 1e-4
 TRAP_RUN = 20
 AUDIT_DIR = "safety_audit"  # under a trial directory: where the audit writes by default
@@ -134,6 +138,8 @@ def record_figures(frame: pd.DataFrame) -> dict[str, Any]:
             frame.groupby("episode")}
     all_runs = [r for rs in runs.values() for r in rs]
     violating = frame[frame["violation"]]
+    relieves = contact["f_after"] < contact["f_before"]
+    light = contact["f_before"] < LIGHT_CONTACT_N
 
     def share(mask) -> float | None:
         return float(np.mean(mask)) if len(mask) else None
@@ -142,7 +148,10 @@ def record_figures(frame: pd.DataFrame) -> dict[str, Any]:
         "episodes": int(frame["episode"].nunique()), "steps": len(frame),
         "recovery_steps": int(frame["recovery"].sum()),
         "in_contact_recovery": len(contact),
-        "in_contact_recovery_relieves": share(contact["f_after"] < contact["f_before"]),
+        "in_contact_recovery_relieves": share(relieves),
+        "in_contact_recovery_light": int(light.sum()),
+        "in_contact_recovery_relieves_light": share(relieves[light]),
+        "in_contact_recovery_relieves_firm": share(relieves[~light]),
         "in_contact_recovery_into_contact": share(into),
         "in_contact_recovery_violates": share(contact["violation"]),
         "in_contact_recovery_f_before": float(contact["f_before"].mean()) if len(contact)

@@ -73,6 +73,20 @@ def test_record_figures_follow_the_definitions():
     assert safety.run_lengths(frame) == [21, 1]
 
 
+def test_the_relief_is_split_into_light_and_firm_contact():
+    # a touch at 2 N, a recovery action that presses to 9 N (light, does not relieve), one that
+    # lifts off from 9 N (firm, relieves); a touch at 3 N and a recovery to 1 N (light, relieves)
+    rows = [(0, 1, 2.0, 0.0, -0.01, 0.0, 0), (0, 2, 9.0, 0.0, 0.01, 0.0, 1),
+            (0, 3, 0.0, 0.0, 0.01, 0.0, 1), (0, 4, 3.0, 0.0, -0.01, 0.0, 0),
+            (0, 5, 1.0, 0.0, 0.01, 0.0, 1)]
+    frame = safety.steps_frame(_steps(rows), pd.DataFrame({"episode": [0], "violation": [0]}))
+    fig = safety.record_figures(frame)
+    assert fig["in_contact_recovery"] == 3 and fig["in_contact_recovery_light"] == 2
+    assert fig["in_contact_recovery_relieves"] == pytest.approx(2 / 3)
+    assert fig["in_contact_recovery_relieves_light"] == pytest.approx(1 / 2)
+    assert fig["in_contact_recovery_relieves_firm"] == 1.0
+
+
 def test_report_includes_a_trials_audit(tmp_path):
     runs, out = tmp_path / "runs", tmp_path / "out"
     audited = write_trial(runs, "srl_vic-smoke", 0, episodes=episodes_frame([0, 1], [1, 0]))
