@@ -17,6 +17,7 @@ AS_BEFORE = {
     "constraint_capacity": 0,  # 0 = agent.replay_capacity, as before the key (D-REL-9)
     "reproducible": False,  # D-REPRO-1
     "gate_relieve_tangential": 2.0,  # D-SAFE-10: no bound
+    "gate_relieve_tangential_below": 0.0,  # D-SAFE-13: the bound in every contact
     "gate_soft": False,  # D-SAFE-12: the gate's actions keep the recovery's stiffness
     "risk_obs": "wrench",  # D-SAFE-11: the paper's critic input
     "critic": "target",  # D-LEARN-12: SAC's critic, its actor every step, Adam's beta1

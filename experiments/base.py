@@ -241,6 +241,9 @@ def agent_config() -> ml_collections.ConfigDict:
     # D-SAFE-10: with gate_relieve, the longest part of the relieved move along the contact
     # (normalised; 2.0 or more = no bound, as D-SAFE-9; 0.3 = slides at most 9 mm per action).
     a.gate_relieve_tangential = 2.0
+    # D-SAFE-13: the tangential bound only in contacts under this |F_xy| (N; 0 = in every contact,
+    # as D-SAFE-10; 5.0 = light touches only, the audit's light contact).
+    a.gate_relieve_tangential_below = 0.0
     # D-SAFE-12: the gate's own actions (recovery, fallback) at k_min in both axes (False = the
     # recovery's stiffness, Recovery RL): at k_min a 3 cm move holds at most about 13 N.
     a.gate_soft = False

@@ -45,7 +45,7 @@ def get_study(variant: str | None = None) -> dict:
 def srl_vic_beside(variant: str | None, name: str, suffix: str, overrides: dict) -> dict:
     """A study of SRL-VIC alone with `overrides` on top of this study's set, its trials named
     `srl_vic-<variant>-<suffix>`: an option measured against the quick study's `srl_vic-quick`,
-    seed for seed (relief_tangential.py, risk_position.py, gate_soft.py)."""
+    seed for seed (relief_tangential.py, relief_light.py, risk_position.py, gate_soft.py)."""
     return beside(variant, name, suffix, overrides, EXPERIMENTS[:1])
 
 

@@ -27,7 +27,10 @@ The recovery policy still chooses; the gate keeps it from pressing. With a retre
 least r (normalised units), so a move that only slides along a contact, or holds, leaves it.
 With a tangential bound t (`agent.gate_relieve_tangential`, D-SAFE-10; at TANGENTIAL_OFF or more
 no bound) the relieved move's part along the contact is at most t long, so a move that leaves one
-wall does not cross the narrow channel into the next surface at full stride.
+wall does not cross the narrow channel into the next surface at full stride. With a force limit
+(`agent.gate_relieve_tangential_below`, D-SAFE-13; 0 = every contact) the bound acts only in
+contacts lighter than it: a light touch among the balls keeps a short slide, a firm press keeps
+D-SAFE-9's full one.
 Soft (D-SAFE-12, `agent.gate_soft`; off = Recovery RL): every action the gate hands out instead of
 the task's (recovery or fallback, relieved or not) is at k_min in both axes, whatever stiffness the
 recovery chose, its move unchanged: a retreat that crosses the channel meets the far wall softly.
@@ -64,6 +67,7 @@ class GateOptions(NamedTuple):
     relieve: bool = False  # D-SAFE-9
     retreat: float = 0.0  # D-SAFE-9: the least part of a relieved move along the force
     tangential: float = TANGENTIAL_OFF  # D-SAFE-10: the longest part along the contact
+    tangential_below: float = 0.0  # D-SAFE-13: the bound only under this |F| (scaled; 0: always)
     soft: bool = False  # D-SAFE-12: the gate's own actions at k_min
     contact_scaled: float = 0.1  # the contact threshold in scaled units: 1 N / force_scale
 
@@ -79,6 +83,8 @@ def gate_options(agent_cfg) -> GateOptions:
         relieve=bool(agent_cfg.get("gate_relieve", d.relieve)),
         retreat=float(agent_cfg.get("gate_relieve_retreat", d.retreat)),
         tangential=float(agent_cfg.get("gate_relieve_tangential", d.tangential)),
+        tangential_below=float(agent_cfg.get("gate_relieve_tangential_below", 0.0))
+        / float(agent_cfg.force_scale),
         soft=bool(agent_cfg.get("gate_soft", d.soft)),
         contact_scaled=IN_CONTACT_N / float(agent_cfg.force_scale),
     )
@@ -116,11 +122,12 @@ def along_force(force_xy: np.ndarray, step: float) -> np.ndarray:
 
 
 def relieve(action: np.ndarray, force_xy: np.ndarray, contact_scaled: float,
-            retreat: float = 0.0, tangential: float = TANGENTIAL_OFF) -> np.ndarray:
+            retreat: float = 0.0, tangential: float = TANGENTIAL_OFF,
+            tangential_below: float = 0.0) -> np.ndarray:
     """D-SAFE-9: when |force_xy| >= contact_scaled (scaled units), `action` with the part of its
     move along the unit force raised to at least `retreat` (0: the part against the force taken
-    out) and (D-SAFE-10) its part across the force shortened to at most `tangential`; else
-    `action` as it is."""
+    out) and (D-SAFE-10) its part across the force shortened to at most `tangential`, (D-SAFE-13)
+    only where |force_xy| < `tangential_below` when that is > 0; else `action` as it is."""
     f = np.asarray(force_xy, dtype=np.float64)
     norm = float(np.hypot(f[0], f[1]))
     if norm < contact_scaled:
@@ -128,7 +135,8 @@ def relieve(action: np.ndarray, force_xy: np.ndarray, contact_scaled: float,
     unit = f / norm
     along = float(action[2] * unit[0] + action[3] * unit[1])
     across = float(action[3] * unit[0] - action[2] * unit[1])  # along the wall: unit turned +90
-    bounded = tangential < TANGENTIAL_OFF and abs(across) > tangential
+    bounded = tangential < TANGENTIAL_OFF and abs(across) > tangential and (
+        tangential_below <= 0 or norm < tangential_below)
     if along >= retreat and not bounded:
         return action
     out = np.array(action, dtype=np.float64)
@@ -172,8 +180,9 @@ class RiskGate:
             a_rec = self._recheck(wrench, a_task, a_rec)
         if self.options.relieve:
             # The scaled wrench's force entries share one scale, so their direction is the force's.
-            a_rec = relieve(a_rec, wrench[:2], self.options.contact_scaled, self.options.retreat,
-                            self.options.tangential)
+            o = self.options
+            a_rec = relieve(a_rec, wrench[:2], o.contact_scaled, o.retreat, o.tangential,
+                            o.tangential_below)
         if self.options.soft:  # D-SAFE-12
             a_rec = np.concatenate([[-1.0, -1.0], a_rec[2:]])  # normalised -1 = task.k_min
         return a_rec, True, risk

@@ -1,4 +1,4 @@
-"""The config rules of the safety-layer options (D-SAFE-1..4, 8-11), part of `config_checks.RULES`.
+"""The config rules of the safety-layer options (D-SAFE-1..4, 8-13), part of `config_checks.RULES`.
 
 Kept in a module of their own so that config_checks stays within the module size limit; like
 config_checks it imports nothing from srlvic. `cross_checks(flat, fail)` relates them to the task
@@ -43,6 +43,8 @@ RULES = {
     "agent.gate_soft": lambda v: None if isinstance(v, bool) else "must be True or False",
     "agent.gate_relieve_tangential": lambda v: None if _number(v) and v >= 0
     else "must be a number >= 0 (normalised; 2.0 or more = no bound)",
+    "agent.gate_relieve_tangential_below": lambda v: None if _number(v) and v >= 0
+    else "must be a force >= 0 (N; 0 = the bound in every contact)",
     "agent.gate_fallback": _choice("least_risky", "along_force"),
     "agent.gate_candidates": lambda v: None if isinstance(v, int) and not isinstance(v, bool)
     and v >= 2 else "must be an integer >= 2 (the recovery and the task action at least)",

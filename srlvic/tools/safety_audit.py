@@ -23,11 +23,10 @@ Each row: the critic's risk of the executed action (max over the twins), then th
 Outputs under --out (default TRIAL/safety_audit; an existing audit needs --overwrite):
 audit_rows.csv (one row per state x action), audit_calibration.csv, audit_by_force.csv (in-contact
 actions per kind and |F| bin), audit_summary.json (`flat`: the figures, also audit_summary.csv),
-audit.png. Beside the audit's own figures the summary holds
-the record figures of analysis.safety on steps.csv (`records_*`) and on every online step of the
-checkpoint's buffers (`buffer_*`: the constraint buffer's executed actions and costs, the task
-buffer's proposed actions, so recovery = the two differ), with Q_risk's AUC on the online and the
-offline transitions.
+audit.png. The summary also holds the record figures of analysis.safety on steps.csv (`records_*`)
+and on every online step of the checkpoint's buffers (`buffer_*`: the constraint buffer's executed
+actions and costs, the task buffer's proposed actions, so recovery = the two differ), with Q_risk's
+AUC on the online and the offline transitions.
 """
 
 from __future__ import annotations
@@ -58,6 +57,12 @@ ROW_COLUMNS = (
     "f_before", "kind", "index", "a_kx", "a_ky", "a_dpx", "a_dpy", "risk", "above_eps",
     "gate_choice", "violation", "f_after", "relieves", "into_contact",
 )
+# The gate's keys in the summary, at their value in configs written before each key existed.
+GATE_KEYS = {"gate_recheck": False, "gate_fallback": "least_risky", "gate_relieve": False,
+             "gate_relieve_retreat": 0.0, "gate_relieve_tangential": 2.0,
+             "gate_relieve_tangential_below": 0.0, "gate_soft": False}
+# The audit's gate flags: the first two on/off, the others take a value.
+GATE_FLAGS = ("gate_recheck", "gate_soft", "gate_fallback", *tuple(GATE_KEYS)[4:6])
 ORIENTATIONS = ("wall+x", "wall-x", "wall+y", "wall-y", "balls")
 _AUDIT = 31  # seed purpose of the audit (independent of the trainer's streams)
 
@@ -276,12 +281,7 @@ def _config_flat(config) -> dict[str, Any]:
             "recovery_risk_reduce": a.get("recovery_risk_reduce", "max"),
             "recovery_relief": float(a.get("recovery_relief", 0.0)),
             "risk_obs": a.get("risk_obs", "wrench"),
-            "gate_recheck": bool(a.get("gate_recheck", False)),
-            "gate_fallback": a.get("gate_fallback", "least_risky"),
-            "gate_relieve": bool(a.get("gate_relieve", False)),
-            "gate_relieve_retreat": float(a.get("gate_relieve_retreat", 0.0)),
-            "gate_relieve_tangential": float(a.get("gate_relieve_tangential", 2.0)),
-            "gate_soft": bool(a.get("gate_soft", False)),
+            **{k: type(d)(a.get(k, d)) for k, d in GATE_KEYS.items()},
             "contact_starts": float(o.get("contact_starts", 0.0)),
             "ball_starts": float(o.get("ball_starts", 0.0)),
             "pretrain_updates": int(o.pretrain_updates)}
@@ -368,6 +368,8 @@ def _define_flags() -> None:
                       "Audit the gate with this agent.gate_fallback (default: the trial's).")
     flags.DEFINE_enum("gate_soft", None, ["on", "off"],
                       "Audit the gate with agent.gate_soft on/off (D-SAFE-12).")
+    for key in ("gate_relieve_tangential", "gate_relieve_tangential_below"):
+        flags.DEFINE_float(key, None, f"Audit the gate with this agent.{key} (D-SAFE-10, 13).")
     require("run", "a trial directory")
 
 
@@ -378,10 +380,8 @@ def main(argv: Sequence[str]) -> None:
 
     def work() -> str:
         forces = parse_forces(FLAGS.forces)
-        gate = {k: getattr(FLAGS, k) == "on" for k in ("gate_recheck", "gate_soft")
-                if getattr(FLAGS, k) is not None}
-        if FLAGS.gate_fallback is not None:
-            gate["gate_fallback"] = FLAGS.gate_fallback
+        gate = {k: v == "on" if k in GATE_FLAGS[:2] else v for k in GATE_FLAGS
+                if (v := getattr(FLAGS, k)) is not None}
         out, summary = audit_run(FLAGS.run, FLAGS.states, FLAGS.grid, forces, FLAGS.out,
                                  FLAGS.overwrite, gate)
         f = summary["flat"]

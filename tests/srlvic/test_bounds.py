@@ -107,6 +107,7 @@ def test_the_constraint_buffer_must_hold_the_offline_data():
 @pytest.mark.parametrize("key, default, other", [
     ("constraint_capacity", 0, 20000),  # D-REL-9: 0 = as before the key
     ("gate_relieve_tangential", 2.0, 0.3),  # D-SAFE-10: 2.0 bounds nothing
+    ("gate_relieve_tangential_below", 0.0, 5.0),  # D-SAFE-13: the bound in every contact
     ("gate_soft", False, True),  # D-SAFE-12: the gate's actions keep their stiffness
     ("risk_obs", "wrench", "wrench_position"),  # D-SAFE-11: the paper's critic input
     ("critic", "target", "crossq"),  # D-LEARN-12: SAC's critic, the actor every step, beta1

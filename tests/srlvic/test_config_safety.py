@@ -26,6 +26,7 @@ def test_every_rule_is_in_config_checks_and_names_a_real_field():
     ("agent__recovery_relief", -0.1), ("agent__recovery_relief", "x"),
     ("agent__gate_recheck", 1), ("agent__gate_relieve", "yes"), ("agent__gate_soft", 0),
     ("agent__gate_relieve_retreat", 1.5), ("agent__gate_fallback", "nearest"),
+    ("agent__gate_relieve_tangential_below", -1.0),
     ("agent__gate_candidates", 1), ("agent__gate_fallback_step", 1.5),
     ("offline__ball_starts", -0.1), ("offline__contact_starts", 2.0),
     ("offline__contact_forces", ()), ("offline__contact_forces", (5.0, -1.0)),

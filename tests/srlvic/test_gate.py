@@ -206,6 +206,41 @@ def test_the_tangential_bound_shortens_only_the_slide_along_the_contact():
                                   relieve(a, force, 0.1, 0.3, TANGENTIAL_OFF))
 
 
+def test_the_light_contact_bound_shortens_the_slide_of_light_touches_only():
+    """D-SAFE-13: with a force limit the tangential bound acts in contacts under it only; a firm
+    press keeps the full slide (D-SAFE-9); 0 bounds every contact, bit for bit as D-SAFE-10."""
+    from srlvic.core.gate import GateOptions, gate_options, relieve
+
+    slide = np.array([0.3, -0.2, 0.8, -0.6])  # 0.8 along a wall that runs along x, 0.6 into it
+    light, firm = np.array([0.0, 0.3]), np.array([0.0, 0.8])  # scaled: 3 N and 8 N along +y
+    np.testing.assert_allclose(relieve(slide, light, 0.1, 0.3, 0.3, tangential_below=0.5),
+                               [0.3, -0.2, 0.3, 0.3])
+    np.testing.assert_allclose(relieve(slide, firm, 0.1, 0.3, 0.3, tangential_below=0.5),
+                               relieve(slide, firm, 0.1, 0.3))  # the full slide, backing off
+    for f in (light, firm):
+        assert np.array_equal(relieve(slide, f, 0.1, 0.3, 0.3, tangential_below=0.0),
+                              relieve(slide, f, 0.1, 0.3, 0.3))
+    obs = np.zeros(9, dtype=np.float32)
+    obs[1] = 0.3
+
+    class Slide:
+        def act(self, wrench, deterministic):
+            return slide
+
+    options = GateOptions(relieve=True, retreat=0.3, tangential=0.3, tangential_below=0.5)
+    a, recovered, _ = RiskGate(StubCritic(0.9), Slide(), 0.7, options).select(obs, A_TASK, True)
+    assert recovered and np.allclose(a, [0.3, -0.2, 0.3, 0.3])
+    obs[1] = 0.8
+    a = RiskGate(StubCritic(0.9), Slide(), 0.7, options).select(obs, A_TASK, True)[0]
+    assert np.allclose(a, relieve(slide, firm, 0.1, 0.3))
+    from experiments import srl_vic
+
+    config = srl_vic.get_config("quick")
+    assert gate_options(config.agent).tangential_below == 0.0
+    config.agent.gate_relieve_tangential_below = 5.0  # N, scaled by force_scale 10
+    assert gate_options(config.agent).tangential_below == 0.5
+
+
 def test_gate_relieves_only_what_it_hands_out_instead_of_the_task_action():
     from srlvic.core.gate import GateOptions
 
