@@ -357,3 +357,44 @@ def test_the_soft_gate_softens_the_re_checks_fallback_too():
     a, recovered, _ = gate.select(np.zeros(9, np.float32), A_TASK, True)
     assert recovered and gate.last == "fallback"
     assert np.allclose(a, [-1.0, -1.0, *np.clip(A_TASK, -1, 1)[2:]])
+
+
+def test_a_bounded_slide_leaves_a_light_touch_of_a_ball_in_the_simulator():
+    """Real physics (D-SAFE-13): the peg touches the first ball at about 3 N; a recovery move that
+    slides along the ball at k_max, relieved with the 9 mm retreat, crosses into the wall past the
+    25 N limit with its full slide, and leaves the contact with the slide bounded in light
+    contact. The same move from a firm press keeps its full slide."""
+    from experiments import srl_vic
+    from srlvic.core import rollout
+    from srlvic.core.gate import GateOptions
+    from srlvic.core.obs import ObsScaler
+    from tasks import scripted_moves, snapshot
+
+    config = srl_vic.get_config("quick")
+    env = rollout.make_env(config, seed=0)
+    site = next(s for s in scripted_moves.contact_sites(env) if s.name == "balls")
+    env.reset(start_xy=lambda lay: site.point(lay, 0.5))
+    obs, f, _ = scripted_moves.press(env, site.direction, 3.0)
+    assert obs is not None and 1.0 < f < 5.0
+    unit = np.array([obs[0], obs[1]]) / np.hypot(obs[0], obs[1])
+
+    class Slide:  # along the ball, towards the wall, at k_max
+        def act(self, wrench, deterministic):
+            return np.array([1.0, 1.0, unit[1], -unit[0]])
+
+    scale = ObsScaler.from_agent(config.agent)
+    full = GateOptions(relieve=True, retreat=0.3, contact_scaled=1.0 / config.agent.force_scale)
+    light = full._replace(tangential=0.3, tangential_below=5.0 / config.agent.force_scale)
+
+    def gate_action(options, o):
+        return RiskGate(StubCritic(0.9), Slide(), 0.7, options).select(scale(o), A_TASK, True)[0]
+
+    snap = snapshot.take(env)
+    after = {}
+    for name, options in (("full", full), ("light", light)):
+        snapshot.restore(env, snap)
+        after[name] = env.step(gate_action(options, obs))[0]
+    assert np.hypot(*after["light"][:2]) < 1.0 and np.hypot(*after["full"][:2]) > 25.0
+    firm = obs.copy()
+    firm[:2] *= 8.0 / f  # the same contact as a firm press: the bound does not act
+    assert np.array_equal(gate_action(light, firm), gate_action(full, firm))
