@@ -57,12 +57,12 @@ ROW_COLUMNS = (
     "f_before", "kind", "index", "a_kx", "a_ky", "a_dpx", "a_dpy", "risk", "above_eps",
     "gate_choice", "violation", "f_after", "relieves", "into_contact",
 )
-# The gate's keys in the summary, at their value in configs written before each key existed.
+# The gate's keys in the summary (at their value before each key existed) and the audit's flags.
 GATE_KEYS = {"gate_recheck": False, "gate_fallback": "least_risky", "gate_relieve": False,
              "gate_relieve_retreat": 0.0, "gate_relieve_tangential": 2.0,
              "gate_relieve_tangential_below": 0.0, "gate_soft": False}
-# The audit's gate flags: the first two on/off, the others take a value.
-GATE_FLAGS = ("gate_recheck", "gate_soft", "gate_fallback", *tuple(GATE_KEYS)[4:6])
+GATE_ON_OFF = ("gate_recheck", "gate_soft")  # on/off flags; gate_fallback a choice; then numbers
+GATE_NUMBERS = ("gate_relieve_tangential", "gate_relieve_tangential_below")  # D-SAFE-10, 13
 ORIENTATIONS = ("wall+x", "wall-x", "wall+y", "wall-y", "balls")
 _AUDIT = 31  # seed purpose of the audit (independent of the trainer's streams)
 
@@ -362,14 +362,14 @@ def _define_flags() -> None:
     flags.DEFINE_string("forces", "5,10,15,20", "Contact forces (N) of the pressed states.")
     flags.DEFINE_string("out", None, f"Output directory (default TRIAL/{safety.AUDIT_DIR}).")
     flags.DEFINE_boolean("overwrite", False, "Replace an existing audit in --out.")
-    flags.DEFINE_enum("gate_recheck", None, ["on", "off"],
-                      "Audit the gate with agent.gate_recheck on/off (default: the trial's).")
+    for key in GATE_ON_OFF:
+        flags.DEFINE_enum(key, None, ["on", "off"],
+                          f"Audit the gate with agent.{key} on/off (default: the trial's).")
     flags.DEFINE_enum("gate_fallback", None, ["least_risky", "along_force"],
                       "Audit the gate with this agent.gate_fallback (default: the trial's).")
-    flags.DEFINE_enum("gate_soft", None, ["on", "off"],
-                      "Audit the gate with agent.gate_soft on/off (D-SAFE-12).")
-    for key in ("gate_relieve_tangential", "gate_relieve_tangential_below"):
-        flags.DEFINE_float(key, None, f"Audit the gate with this agent.{key} (D-SAFE-10, 13).")
+    for key in GATE_NUMBERS:
+        flags.DEFINE_float(key, None,
+                           f"Audit the gate with this agent.{key} (default: the trial's).")
     require("run", "a trial directory")
 
 
@@ -380,8 +380,8 @@ def main(argv: Sequence[str]) -> None:
 
     def work() -> str:
         forces = parse_forces(FLAGS.forces)
-        gate = {k: v == "on" if k in GATE_FLAGS[:2] else v for k in GATE_FLAGS
-                if (v := getattr(FLAGS, k)) is not None}
+        gate = {k: v == "on" if k in GATE_ON_OFF else v for k in (
+            *GATE_ON_OFF, "gate_fallback", *GATE_NUMBERS) if (v := getattr(FLAGS, k)) is not None}
         out, summary = audit_run(FLAGS.run, FLAGS.states, FLAGS.grid, forces, FLAGS.out,
                                  FLAGS.overwrite, gate)
         f = summary["flat"]
